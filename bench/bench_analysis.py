@@ -25,10 +25,10 @@ import numpy as np
 from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES, TRUNK_UPRIGHT
 from exo_gait_player.default import default_reference
 from exo_gait_player.reference import encode_broadcast
-from exo_sim.analysis import analyze_bags
-from exo_sim.bag import BagWriter
-from exo_sim.bag_read import read_bag
-from exo_sim.cdr import encode_float64_multiarray, encode_joint_state, encode_string
+from exo_analysis.analysis import analyze_bags
+from exo_bag.writer import BagWriter
+from exo_bag.reader import read_bag
+from exo_bag.cdr import encode_float64_multiarray, encode_joint_state, encode_string
 
 
 def write(path: Path, minutes: float) -> int:

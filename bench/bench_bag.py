@@ -2,11 +2,11 @@
 
 Writes a synthetic bag of N ``sensor_msgs/msg/JointState`` (9 joints, position, velocity, effort)
 and N ``std_msgs/msg/Float64MultiArray`` (6 values) messages at 1 kHz through
-:class:`exo_sim.bag.BagWriter` (zstd, 1 MiB chunks, flush every 1 s: the recorder's settings),
+:class:`exo_bag.writer.BagWriter` (zstd, 1 MiB chunks, flush every 1 s: the recorder's settings),
 optionally a second Float64MultiArray stream (``--desired``, the issue's "command and desired
 streams"). Then, in this process and on the same file, it times:
 
-- ``exo_sim.bag_read.read_bag`` (scan, decompress, vectorised decode, arrays out);
+- ``exo_bag.reader.read_bag`` (scan, decompress, vectorised decode, arrays out);
 - ``mcap_ros2``'s generic decoder (``make_reader(...).iter_decoded_messages()`` with
   ``mcap_ros2.decoder.DecoderFactory``, every message turned into Python objects; the arrays are
   not even assembled, which favours it);
@@ -17,7 +17,7 @@ streams"). Then, in this process and on the same file, it times:
 and prints messages/s, the ratio, and the time extrapolated (linearly, per message type) to the
 issue's one-hour case: 3.6 million JointState plus 2 x 3.6 million Float64MultiArray messages
 (goal: under 30 s). Message bytes come from ``rclpy.serialization`` when rclpy is importable
-(real Fast CDR padding), else from :mod:`exo_sim.cdr`; serialising is not counted as writing.
+(real Fast CDR padding), else from :mod:`exo_bag.cdr`; serialising is not counted as writing.
 
 Usage: ``python bench/bench_bag.py [--minutes 10 | --messages N] [--desired] [--generic-limit M]``
 """
@@ -68,7 +68,7 @@ def serializer(kind: str):
             return serialize_message(arr)
 
         return joint_state, array
-    from exo_sim import cdr
+    from exo_bag import cdr
 
     def joint_state(t_ns: int, q: np.ndarray) -> bytes:
         return cdr.encode_joint_state(t_ns, NAMES, q[0], q[1], q[2])
@@ -81,7 +81,7 @@ def serializer(kind: str):
 
 def write_bag(bag_dir: Path, n: int, desired: bool, kind: str) -> tuple[float, int]:
     """Write the bag; return (seconds spent in BagWriter calls, messages written)."""
-    from exo_sim.bag import BagWriter
+    from exo_bag.writer import BagWriter
 
     joint_state, array = serializer(kind)
     rng = np.random.default_rng(0)
@@ -119,7 +119,7 @@ def write_bag(bag_dir: Path, n: int, desired: bool, kind: str) -> tuple[float, i
 
 
 def time_ours(bag_dir: Path) -> tuple[float, dict[str, int]]:
-    from exo_sim.bag_read import read_bag
+    from exo_bag.reader import read_bag
 
     start = time.perf_counter()
     data = read_bag(bag_dir)
@@ -130,7 +130,7 @@ def time_ours(bag_dir: Path) -> tuple[float, dict[str, int]]:
 
 def time_ours_by_type(bag_dir: Path) -> dict[str, float]:
     """Seconds to read+decode each topic alone (for the per-type extrapolation)."""
-    from exo_sim.bag_read import read_bag
+    from exo_bag.reader import read_bag
 
     out = {}
     for topic in ("/joint_states", "/exo/command"):
@@ -162,7 +162,7 @@ def time_record_iteration(mcap: Path) -> dict[str, tuple[float, int]]:
     from mcap.records import Message
     from mcap.stream_reader import StreamReader
 
-    from exo_sim.bag_read import McapScan, ScannedChunk
+    from exo_bag.reader import McapScan, ScannedChunk
 
     out = {}
     start = time.perf_counter()
@@ -222,7 +222,7 @@ def main() -> None:
         ours_s, counts = time_ours(bag_dir)
         total = sum(counts.values())
         ours_rate = total / ours_s
-        print(f"read+decode, exo_sim.bag_read.read_bag: {total} messages in {ours_s:.2f} s -> "
+        print(f"read+decode, exo_bag.reader.read_bag: {total} messages in {ours_s:.2f} s -> "
               f"{ours_rate:,.0f} messages/s")
         by_type = time_ours_by_type(bag_dir)
         per_js = by_type["/joint_states"] / n

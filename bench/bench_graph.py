@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from exo_ros_common.domain import isolated_environment
-from exo_sim.analysis import load_bag
-from exo_sim.bringup import main as bringup
+from exo_analysis.analysis import load_bag
+from exo_bringup.bringup import main as bringup
 
 HERE = Path(__file__).resolve().parent
 

@@ -20,7 +20,7 @@ import yaml
 from exo_dynamics.config import config_path
 
 NODES = {  # key: (module, ROS node name, parameter file)
-    "recorder": ("exo_sim.recorder_node", "recorder", "recorder.yaml"),
+    "recorder": ("exo_bag.recorder_node", "recorder", "recorder.yaml"),
     "controller": ("exo_control.controller_node", "exo_controller", "controller.yaml"),
     "player": ("exo_gait_player.player_node", "gait_player", "gait_player.yaml"),
     "plant": ("exo_sim.plant_node", "plant_simulator", "plant.yaml"),

@@ -12,10 +12,10 @@ import pytest
 from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES, TRUNK_UPRIGHT
 from exo_gait_player.default import default_reference
 from exo_gait_player.reference import encode_broadcast
-from exo_sim.analysis import analyze_bags, load_bag
-from exo_sim.analysis_cli import main as analyze_main
-from exo_sim.bag import BagWriter
-from exo_sim.cdr import encode_joint_state, encode_string
+from exo_analysis.analysis import analyze_bags, load_bag
+from exo_analysis.cli import main as analyze_main
+from exo_bag.writer import BagWriter
+from exo_bag.cdr import encode_joint_state, encode_string
 
 REF = default_reference(1.2)
 OFFSET_DEG = np.array([1.0, -2.0, 0.5, 3.0, -1.5, 2.5])      # model-angle offset of the plant

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_sim import bag_read
-from exo_sim.bag import recover_bag
+from exo_bag import reader as bag_read
+from exo_bag.writer import recover_bag
 
 FLUSH_PERIOD_S = 0.1
 WAIT_BEFORE_SIGNAL_S = 1.0
@@ -34,7 +34,7 @@ import sys, time
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from exo_sim.bag import BagWriter
+from exo_bag.writer import BagWriter
 
 bag_dir, period, handle = sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1"
 names = ["trunk", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle", "pelvis_x",

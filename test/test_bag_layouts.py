@@ -10,8 +10,8 @@ from rclpy.serialization import serialize_message as serialize
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from exo_sim import bag_read, cdr
-from exo_sim.bag import BagWriter
+from exo_bag import cdr, reader as bag_read
+from exo_bag.writer import BagWriter
 
 NAME_SETS = [
     ["trunk", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle", "pelvis_x", "pelvis_y"],

@@ -19,8 +19,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from exo_sim import bag_read
-from exo_sim.bag import (DEFAULT_OFFERED_QOS, LIBRARY, RUN_METADATA_NAME, BagClosedError,
+from exo_bag import reader as bag_read
+from exo_bag.writer import (DEFAULT_OFFERED_QOS, LIBRARY, RUN_METADATA_NAME, BagClosedError,
                          BagError, BagWriter, MessageDefinitionNotFoundError, flatten_settings,
                          message_definition, qos_profile_dict, type_description_hash)
 from exo_dynamics.errors import ParameterError
@@ -202,7 +202,7 @@ def test_mcap_records(bag):
         header = reader.get_header()
         summary = reader.get_summary()
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-    assert header.profile == "ros2" and "exo_sim" in header.library
+    assert header.profile == "ros2" and "exo_bag" in header.library
     assert metadata[RUN_METADATA_NAME] == flatten_settings(SETTINGS)
     assert yaml.safe_load(metadata["rosbag2"]["serialized_metadata"])["message_count"] == 3 * N
     assert len(summary.chunk_indexes) > 1

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_sim import bag_read, cdr
-from exo_sim.bag import BagWriter, recover_bag
+from exo_bag import cdr, reader as bag_read
+from exo_bag.writer import BagWriter, recover_bag
 
 NAMES = [f"joint_{k}" for k in range(9)]
 N = 500

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from exo_dynamics import ExoModel
-from exo_sim.analysis import analyze_bags, load_bag
-from exo_sim.bag_read import read_bag
+from exo_analysis.analysis import analyze_bags, load_bag
+from exo_bag.reader import read_bag
 
 from graph_harness import Graph, client_node
 
@@ -175,7 +175,7 @@ def test_dead_controller_gets_safe_torque(tmp_path, ros_domain):
 
 
 def test_killed_recorder_leaves_a_recoverable_bag(tmp_path, ros_domain):
-    from exo_sim.bag import recover_bag
+    from exo_bag.writer import recover_bag
 
     bag = tmp_path / "bag"
     with Graph(ros_domain, tmp_path) as g:
@@ -206,7 +206,7 @@ def test_killed_recorder_leaves_a_recoverable_bag(tmp_path, ros_domain):
 
 
 def test_realtime_mode_runs(tmp_path, ros_domain):
-    from exo_sim.bringup import main as bringup
+    from exo_bringup.bringup import main as bringup
 
     assert bringup(["--controller", "ct", "--mode", "realtime", "--bag-dir", str(tmp_path),
                     "--domain-id", str(ros_domain), "--no-analyze", "--realtime-lead", "2.5"]) == 0
@@ -263,7 +263,7 @@ def test_stalled_controller_comes_back_in_step(tmp_path, ros_domain):
 
 def test_divergence_ends_the_run_and_is_reported(tmp_path, ros_domain):
     """PD at 100 Hz diverges in the node graph too: a diverged event, no metrics, exit code 0."""
-    from exo_sim.bringup import main as bringup
+    from exo_bringup.bringup import main as bringup
 
     assert bringup(["--controller", "pd", "--control-rate", "100", "--bag-dir", str(tmp_path),
                     "--domain-id", str(ros_domain), "--no-analyze"]) == 0

@@ -9,9 +9,9 @@ import pytest
 
 from exo_dynamics.joints import JOINT_NAMES
 from exo_gait_player.default import default_reference
-from exo_sim.analysis import analyze_bags
-from exo_sim.bag_read import read_bag
-from exo_sim.bringup import main as bringup
+from exo_analysis.analysis import analyze_bags
+from exo_bag.reader import read_bag
+from exo_bringup.bringup import main as bringup
 from exo_sim.experiment import Condition, ExperimentSpec, run_experiment
 from exo_sim.simulate import SimSettings
 from exo_dynamics import ExoModel

@@ -59,8 +59,8 @@ def main() -> int:
         pkg = pkg_dir.name
         prefix = install / pkg
         expected = [f"share/ament_index/resource_index/packages/{pkg}", f"share/{pkg}/package.xml"]
-        if pkg == "exo_sim":
-            expected.append("share/exo_sim/launch/exo_bringup.launch.py")
+        if pkg == "exo_bringup":
+            expected.append("share/exo_bringup/launch/exo_bringup.launch.py")
         if pkg == "exo_dynamics":
             expected += ["share/exo_dynamics/config/controller.yaml", "share/exo_dynamics/config/subjects/M01.yaml"]
         for rel in expected:

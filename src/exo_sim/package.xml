@@ -3,28 +3,22 @@
 <package format="3">
   <name>exo_sim</name>
   <version>0.1.0</version>
-  <description>Plant simulator, offline experiment runner, MCAP recorder and bag analysis.</description>
+  <description>Plant simulation and the plant simulator node, the protocol and metrics, and the offline experiment runner.</description>
   <maintainer email="maintainers@exo-stack.invalid">exo-stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>exo_dynamics</exec_depend>
+  <exec_depend>exo_ros_common</exec_depend>
   <exec_depend>exo_control</exec_depend>
   <exec_depend>exo_gait_player</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>exo_ros_common</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
-  <!-- mcap (bag writing/reading) is pip-only: pip install mcap -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -11,22 +11,18 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/launch", ["launch/exo_bringup.launch.py"]),
     ],
-    install_requires=["setuptools", "exo_dynamics", "exo_control", "exo_gait_player", "exo_ros_common"],
+    install_requires=["setuptools", "exo_dynamics", "exo_ros_common", "exo_control", "exo_gait_player"],
     zip_safe=False,
     maintainer="exo-stack maintainers",
     maintainer_email="maintainers@exo-stack.invalid",
-    description="Plant simulator, experiment runner, MCAP recorder and bag analysis.",
+    description="Plant simulation and the plant simulator node, the protocol and metrics, and the offline experiment runner.",
     license="Apache-2.0",
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             "exo-experiment = exo_sim.experiment_cli:main",
-            "exo-analyze = exo_sim.analysis_cli:main",
-            "exo-bringup = exo_sim.bringup:main",
             "exo-plant = exo_sim.plant_node:main",
-            "exo-recorder = exo_sim.recorder_node:main",
         ],
     },
 )

@@ -1,6 +1,7 @@
-"""exo_sim: plant simulation, the offline experiment, recording and bag analysis.
+"""exo_sim: the plant simulation, the paper's protocol and metrics, and the offline experiment.
 
 Pure numerical core (no rclpy): :mod:`.simulate` (closed-loop integration, sampled or continuous
-law), :mod:`.metrics` (the paper's metrics), :mod:`.experiment` (the Monte Carlo study) and
-:mod:`.report` (tables, figures). The ROS 2 nodes import rclpy; nothing here does.
+law), :mod:`.plant` (one subject's legs stepped one control period at a time), :mod:`.metrics`
+(the paper's metrics), :mod:`.experiment` (the Monte Carlo study) and :mod:`.report` (tables,
+figures). Only :mod:`.plant_node` (the plant simulator node) imports rclpy.
 """

@@ -41,7 +41,7 @@ from exo_dynamics.config import config_path
 from exo_dynamics.errors import ConfigFileError
 
 NODES = (  # (name, module, parameter file)
-    ("recorder", "exo_sim.recorder_node", "recorder.yaml"),
+    ("recorder", "exo_bag.recorder_node", "recorder.yaml"),
     ("controller", "exo_control.controller_node", "controller.yaml"),
     ("gait_player", "exo_gait_player.player_node", "gait_player.yaml"),
     ("plant", "exo_sim.plant_node", "plant.yaml"),
@@ -224,14 +224,14 @@ def _run(args) -> int:
         return 130
     bags = [r.bag_dir for r in results]
     if args.no_analyze:
-        from .bag_read import summarize_bag
+        from exo_bag.reader import summarize_bag
 
         for b in bags:
             s = summarize_bag(b)
             counts = {name: t.message_count for name, t in s.topics.items()}
             print(f"{b}: {counts}")
         return 0
-    from .analysis_cli import main as analyze
+    from exo_analysis.cli import main as analyze
 
     return analyze([str(b) for b in bags] + ["--out", str(args.bag_dir / f"{stamp}_analysis")])
 

@@ -19,7 +19,7 @@ Crash safety
 * :func:`recover_bag` turns such an unfinished bag into a complete one: it copies every complete
   chunk verbatim, rebuilds the message indexes, salvages the readable part of a torn last chunk,
   and writes the summary, the footer and a final ``metadata.yaml``.
-* :mod:`exo_sim.bag_read` reads unfinished bags directly as well.
+* :mod:`exo_bag.reader` reads unfinished bags directly as well.
 * Closing the writer (``with`` block exit, :meth:`BagWriter.close`, ``atexit``) finishes the file
   normally. With ``handle_signals=True`` the writer turns SIGINT into ``KeyboardInterrupt`` and
   SIGTERM into ``SystemExit(143)``, raised only between two writes (never in the middle of one),
@@ -74,7 +74,7 @@ __all__ = [
 
 _VERSION = "0.1.0"
 #: Library string in the MCAP header.
-LIBRARY = f"exo_sim.bag/{_VERSION} (exo stack); mcap-python/{_MCAP_VERSION}"
+LIBRARY = f"exo_bag/{_VERSION} (exo stack); mcap-python/{_MCAP_VERSION}"
 #: Name of the MCAP Metadata record that holds the run settings.
 RUN_METADATA_NAME = "exo_run"
 #: rosbag2 metadata.yaml version written (ROS 2 Jazzy).
@@ -961,7 +961,7 @@ def recover_bag(path: str | os.PathLike[str], *, keep_original: bool = True) -> 
     BagFormatError
         If a file is not an MCAP file (bad magic) or has no readable header.
     """
-    from . import bag_read  # lazy: bag_read imports this module
+    from . import reader as bag_read  # lazy: bag_read imports this module
 
     bag_dir, files = bag_read.resolve_bag(path)
     old_meta = None
@@ -1040,7 +1040,7 @@ def _rewrite(scan: Any, out: BinaryIO, mcap_path: Path) -> _RewriteResult:
     from mcap._chunk_builder import ChunkBuilder
     from mcap.records import Chunk, Message
 
-    from . import bag_read
+    from . import reader as bag_read
 
     rb = RecordBuilder()
     pos = 0

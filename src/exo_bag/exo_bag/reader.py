@@ -10,12 +10,12 @@ The file is scanned once, record by record (:class:`McapScan`). Chunks are decom
 message records inside are located with the chunk's MessageIndex records (validated, the gaps
 between indexed messages walked), so there is no Python loop per message. Chunks are decoded in
 batches of about 64 MB: the 31-byte message record headers of the whole batch are read with one
-numpy gather, then, per topic, the messages are grouped by CDR layout (:mod:`exo_sim.cdr`): the
+numpy gather, then, per topic, the messages are grouped by CDR layout (:mod:`exo_bag.cdr`): the
 layout of the first message is parsed, every message whose layout-defining bytes (string lengths
 and characters, sequence counts, not padding) equal that message's has exactly that layout, and
 their stamps and float64 arrays are pulled out with one fixed-width gather per field. A message
 whose layout differs starts a new group; messages left over after a few groups (every message
-different) go through the generic decoder of ``mcap_ros2`` (then :func:`exo_sim.cdr.decode`).
+different) go through the generic decoder of ``mcap_ros2`` (then :func:`exo_bag.cdr.decode`).
 
 Truncation
 ----------
@@ -40,7 +40,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Header, Message, Metadata, Schema, Statistics
 
 from . import cdr
-from .bag import RUN_METADATA_NAME, BagFormatError
+from .writer import RUN_METADATA_NAME, BagFormatError
 
 __all__ = [
     "BagData", "BagProblem", "BagSummary", "ClockData", "Float64MultiArrayData",
@@ -110,7 +110,7 @@ def _gather_struct(buf: np.ndarray, starts: np.ndarray, dtype: np.dtype) -> np.n
 
 
 # --------------------------------------------------------------------------------------------
-# Record scan (shared with exo_sim.bag.recover_bag)
+# Record scan (shared with exo_bag.writer.recover_bag)
 # --------------------------------------------------------------------------------------------
 
 def _stream(body: bytes) -> ReadDataStream:
@@ -686,7 +686,7 @@ class BagSummary:
     files : tuple of Path
         MCAP files read.
     complete : bool
-        Every file had its footer (False after a crash, before :func:`exo_sim.bag.recover_bag`).
+        Every file had its footer (False after a crash, before :func:`exo_bag.writer.recover_bag`).
     profile, library : str
         From the MCAP header.
     topics : dict of str to TopicSummary

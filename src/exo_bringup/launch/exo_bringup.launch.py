@@ -1,7 +1,7 @@
 """ROS 2 Jazzy launch file: the four-node graph (what ``exo-bringup`` starts on machines
 without ``ros2 launch``).
 
-    ros2 launch exo_sim exo_bringup.launch.py controller:=ct subject:=M01 speed_m_s:=1.2
+    ros2 launch exo_bringup exo_bringup.launch.py controller:=ct subject:=M01 speed_m_s:=1.2
 
 Arguments: controller (pd | pd_g | ct), subject, speed_m_s, cycles, seed, control_rate_hz,
 mode (lockstep | realtime), bag_dir. Parameter files come from share/exo_dynamics/config (the
@@ -35,7 +35,7 @@ def generate_launch_description():
         DeclareLaunchArgument("bag_dir", default_value=""),
     ]
     sim_time = PythonExpression(["'", arg("mode"), "' == 'lockstep'"])
-    recorder = Node(package="exo_sim", executable="exo-recorder", name="recorder",
+    recorder = Node(package="exo_bag", executable="exo-recorder", name="recorder",
                     parameters=[os.path.join(config, "recorder.yaml"), {"bag_dir": arg("bag_dir")}])
     controller = Node(package="exo_control", executable="exo-controller", name="exo_controller",
                       parameters=[os.path.join(config, "controller.yaml"),

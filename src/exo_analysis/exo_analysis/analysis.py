@@ -33,7 +33,7 @@ import numpy as np
 from exo_dynamics.errors import ExoError
 from exo_dynamics.joints import JOINT_NAMES, model_rate_to_clinical_deg, model_to_clinical_deg
 
-from .metrics import trial_metrics
+from exo_sim.metrics import trial_metrics
 
 
 @dataclass(frozen=True)
@@ -76,9 +76,9 @@ def _settings(summary) -> dict:
 
 def load_bag(path, topics: Topics = Topics()) -> BagRun:
     """Read a bag directory or ``.mcap`` (complete or truncated) into a :class:`BagRun`."""
-    from .bag import BagError
-    from .bag_read import read_bag
-    from .cdr import decode_string
+    from exo_bag.writer import BagError
+    from exo_bag.reader import read_bag
+    from exo_bag.cdr import decode_string
 
     path = Path(path)
     try:
@@ -364,7 +364,7 @@ def analyze_bags(paths, topics: Topics = Topics(), **options):
         rows += r
         traces.update(tr)
         problems[str(p)] = run.problems
-    from .experiment import add_improvement
+    from exo_sim.experiment import add_improvement
 
     add_improvement(rows)
     return rows, traces, problems

@@ -47,8 +47,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from . import report
-    from .experiment import summarize
+    from exo_sim import report
+    from exo_sim.experiment import summarize
 
     args = _parser().parse_args(argv)
     t0 = time.perf_counter()

@@ -8,7 +8,7 @@ settings (controller, gains, subject, seed, modes: the ``settings_json`` paramet
 in the bag (MCAP metadata record ``exo_run`` and ``custom_data`` of metadata.yaml).
 
 SIGINT / SIGTERM finish the file; after a SIGKILL everything written more than
-``flush_period_s`` earlier is on disk and ``exo-analyze`` (or :func:`exo_sim.bag.recover_bag`)
+``flush_period_s`` earlier is on disk and ``exo-analyze`` (or :func:`exo_bag.writer.recover_bag`)
 reads it back. Log time = receive time (wall clock, as ``ros2 bag record``); the analysis aligns
 streams by their header stamps. Parameters: config/recorder.yaml.
 """
@@ -29,7 +29,7 @@ from exo_ros_common.interfaces import (CLOCK, DESIRED, EVENTS, EVENTS_QOS, LATCH
                                        STATE, STREAM_QOS, commands_topic, controller_state_topic)
 from exo_ros_common.node_main import declare, run
 
-from .bag import BagWriter
+from .writer import BagWriter
 
 #: The stack's topics and their types (recorded by default).
 DEFAULT_TOPICS = {

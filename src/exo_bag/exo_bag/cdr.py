@@ -13,7 +13,7 @@ This module finds, for one serialised message, the :class:`Layout` that fixes wh
 is (the byte offsets of the stamp and of each float64 array), plus the byte spans that determine
 that layout (lengths, counts and string contents, but not padding). Every message whose bytes
 agree with another message's on those spans has the same layout, which is what lets
-:mod:`exo_sim.bag_read` decode millions of messages with a handful of numpy gathers.
+:mod:`exo_bag.reader` decode millions of messages with a handful of numpy gathers.
 
 Supported types: ``sensor_msgs/msg/JointState``, ``std_msgs/msg/Float64MultiArray`` and
 ``rosgraph_msgs/msg/Clock``. The module also decodes any single message of those types (the
@@ -471,7 +471,7 @@ def decode_string(data: bytes) -> str:
     BagFormatError
         If the bytes are not such a message.
     """
-    from .bag import BagFormatError
+    from .writer import BagFormatError
 
     if len(data) < 8 or data[0] != 0 or data[1] not in (0, 1):
         raise BagFormatError(f"std_msgs/msg/String: expected a CDR encapsulation header, got "

@@ -1,0 +1,9 @@
+"""exo_bag: the stack's MCAP bags (rosbag2-compatible directories).
+
+- :mod:`.writer`   :class:`BagWriter` (chunked, fsynced, crash-safe) and :func:`recover_bag`
+- :mod:`.reader`   :func:`read_bag` / :func:`summarize_bag`: fast record scanner and vectorised decoder
+- :mod:`.cdr`      the CDR layouts of the stack's message types
+- :mod:`.recorder_node`  the recorder node (``exo-recorder``)
+
+Depends on mcap and rosbags, not on the model.
+"""

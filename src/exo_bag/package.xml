@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>exo_bag</name>
+  <version>0.1.0</version>
+  <description>MCAP bags of the exo stack: writer, fast scanner and decoder, crash recovery, and the recorder node.</description>
+  <maintainer email="maintainers@exo-stack.invalid">exo-stack maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>exo_ros_common</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip-only (not rosdep keys): mcap, rosbags -->
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
