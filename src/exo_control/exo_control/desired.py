@@ -1,0 +1,223 @@
+"""The desired trajectory as a controller sees it: exactly, or through a stream of samples.
+
+The gait player publishes the desired joint positions and velocities at 100 Hz; the torque loop
+runs at 1 kHz. How the controller turns the samples into q_d, qd_d, qdd_d at the time of a state
+is a :class:`ReferenceMode`:
+
+``exact``
+    The analytic reference (a Fourier series) at the state's time: no sampling at all. Needs the
+    reference itself, not a stream (the paper's protocol read as a continuous-time law).
+``hermite`` (the graph's default)
+    Piecewise cubic Hermite interpolation between the samples bracketing t, from their positions
+    and velocities; qd_d and qdd_d are its first and second derivatives (C1: qdd_d jumps at the
+    samples; on a sample, that of the segment starting there). Needs one sample of look-ahead:
+    the one after the latest sample at or before t, whatever the arrival timing, so that a run
+    is deterministic.
+``hold``
+    q_d, qd_d and qdd_d of the latest sample at or before t, held until the next one (a 100 Hz
+    table looked up without interpolation). The samples must carry accelerations (sampled from
+    the analytic reference: :func:`sample_reference`).
+``fd``
+    Positions only: q_d of the latest sample at or before t, qd_d and qdd_d from central finite
+    differences of the positions around it (non-uniform spacing allowed), held. Needs one sample
+    of look-ahead.
+
+Everything here is plain numpy on arrays whose last axis is the joint (6 leg joints, model
+units: rad, rad/s, rad/s^2) and whose first axis is the sample; any axes between (rows of a
+batch) are carried through. The same functions serve the offline runner (samples of the
+analytic reference) and the controller node (samples received on the stream), so both see
+identical references.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from exo_dynamics.errors import ExoError, ParameterError, ShapeError
+
+
+#: Times closer than this to a sample time are taken as on it, s (far below any control period).
+SNAP_S = 1e-12
+
+
+class ReferenceMode(enum.Enum):
+    """How the desired trajectory is evaluated at a state's time (see the module docstring)."""
+
+    EXACT = "exact"
+    HERMITE = "hermite"
+    HOLD = "hold"
+    FD = "fd"
+
+    @classmethod
+    def parse(cls, value, field: str = "reference_mode") -> "ReferenceMode":
+        """A mode from its name; ``expected one of ..., got ...`` otherwise."""
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ParameterError(f"{field}: expected one of {[m.value for m in cls]}, got {value!r}") from None
+
+    @property
+    def sampled(self) -> bool:
+        """True for the modes that work from samples (all but ``exact``)."""
+        return self is not ReferenceMode.EXACT
+
+    @property
+    def lookahead(self) -> int:
+        """Samples needed after the one at or before t (hermite and fd: 1)."""
+        return 1 if self in (ReferenceMode.HERMITE, ReferenceMode.FD) else 0
+
+
+class SampleNotAvailable(ExoError, LookupError):
+    """The samples do not cover the time asked (before the first, or beyond the look-ahead)."""
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Desired samples at strictly increasing times.
+
+    Attributes
+    ----------
+    t : ndarray, (K,)
+        Sample times, s, in the reference's time base.
+    q, qd : ndarray, (K, ..., 6)
+        Desired positions (rad) and velocities (rad/s).
+    qdd : ndarray (K, ..., 6) or None
+        Desired accelerations (rad/s^2), when the source has them (``hold`` needs them).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size < 1:
+            raise ShapeError(f"t: expected a 1-D array of sample times, got shape {t.shape}")
+        if t.size > 1 and not (np.diff(t) > 0).all():
+            raise ParameterError("t: expected strictly increasing sample times, got a step <= 0")
+        for name in ("q", "qd", "qdd"):
+            a = getattr(self, name)
+            if a is None:
+                continue
+            a = np.asarray(a, dtype=float)
+            if a.shape[:1] != t.shape or a.shape[-1] != 6:
+                raise ShapeError(f"{name}: expected shape ({t.size}, ..., 6), got {a.shape}")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def hermite(s, dt, q0, qd0, q1, qd1):
+    """Cubic Hermite segment from (q0, qd0) at s = 0 to (q1, qd1) at s = dt.
+
+    Parameters
+    ----------
+    s : float
+        Time since the first sample, s (0 <= s <= dt for interpolation).
+    dt : float
+        Segment length, s (> 0).
+    q0, qd0, q1, qd1 : ndarray (..., 6)
+
+    Returns
+    -------
+    q, qd, qdd : ndarray (..., 6)
+        Position, velocity and acceleration of the segment at s.
+    """
+    u = s / dt
+    u2, u3 = u * u, u * u * u
+    m0, m1 = dt * qd0, dt * qd1
+    q = (2 * u3 - 3 * u2 + 1) * q0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * q1 + (u3 - u2) * m1
+    qd = ((6 * u2 - 6 * u) * q0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * q1
+          + (3 * u2 - 2 * u) * m1) / dt
+    qdd = ((12 * u - 6) * q0 + (6 * u - 4) * m0 + (-12 * u + 6) * q1 + (6 * u - 2) * m1) / (dt * dt)
+    return q, qd, qdd
+
+
+def central_differences(t_prev, t0, t_next, q_prev, q0, q_next):
+    """First and second derivative at t0 from three positions (non-uniform spacing).
+
+    Second-order accurate for the first derivative (exact for a parabola), first-order for the
+    second derivative when the spacing is uneven (second-order when it is even).
+    """
+    h1, h2 = t0 - t_prev, t_next - t0
+    qd = (h1 * h1 * (q_next - q0) + h2 * h2 * (q0 - q_prev)) / (h1 * h2 * (h1 + h2))
+    qdd = 2.0 * (h1 * (q_next - q0) - h2 * (q0 - q_prev)) / (h1 * h2 * (h1 + h2))
+    return qd, qdd
+
+
+def evaluate(samples: Samples, t: float, mode: ReferenceMode):
+    """q_d, qd_d, qdd_d at time ``t`` from ``samples`` by ``mode`` (not ``exact``).
+
+    Raises
+    ------
+    SampleNotAvailable
+        If ``t`` is before the first sample, or the mode's look-ahead sample is not there yet.
+    """
+    ts = samples.t
+    if not math.isfinite(t):
+        raise ParameterError(f"t: expected a finite time, got {t!r}")
+    # the latest sample at or before t; a time within SNAP_S of a sample is on it, so that times
+    # computed as k * h (offline) and from integer nanoseconds (the nodes) pick the same segment
+    i = int(np.searchsorted(ts, t + SNAP_S, side="right")) - 1
+    if i < 0:
+        raise SampleNotAvailable(f"t = {t:.6f} s: before the first desired sample ({ts[0]:.6f} s)")
+    if mode is ReferenceMode.HOLD:
+        if samples.qdd is None:
+            raise ParameterError("reference_mode hold: expected samples with accelerations (sampled from "
+                                 "the reference), got positions and velocities only")
+        return samples.q[i], samples.qd[i], samples.qdd[i]
+    if mode is ReferenceMode.HERMITE:
+        if i + 1 >= len(ts):
+            raise SampleNotAvailable(f"t = {t:.6f} s: beyond the newest desired sample ({ts[-1]:.6f} s)")
+        return hermite(max(t - ts[i], 0.0), ts[i + 1] - ts[i], samples.q[i], samples.qd[i], samples.q[i + 1],
+                       samples.qd[i + 1])
+    if mode is ReferenceMode.FD:
+        if i + 1 >= len(ts):
+            raise SampleNotAvailable(f"t = {t:.6f} s: finite differences need the sample after "
+                                     f"{ts[i]:.6f} s (newest {ts[-1]:.6f} s)")
+        if i == 0:  # no sample before the first: one-sided (forward) differences
+            if len(ts) < 3:
+                raise SampleNotAvailable(f"t = {t:.6f} s: finite differences need 3 samples, have {len(ts)}")
+            qd, qdd = central_differences(ts[0], ts[1], ts[2], samples.q[0], samples.q[1], samples.q[2])
+            qd = qd - qdd * (ts[1] - ts[0])
+            return samples.q[0], qd, qdd
+        qd, qdd = central_differences(ts[i - 1], ts[i], ts[i + 1], samples.q[i - 1], samples.q[i],
+                                      samples.q[i + 1])
+        return samples.q[i], qd, qdd
+    raise ParameterError(f"reference_mode: expected a sampled mode ({[m.value for m in ReferenceMode if m.sampled]}), "
+                         f"got {mode.value!r}")
+
+
+def sample_reference(reference, rate_hz: float, t_end: float, *, t_start: float = 0.0) -> Samples:
+    """Samples of an analytic reference at ``rate_hz``, from ``t_start`` to past ``t_end``.
+
+    Sample k is at t_start + k / rate_hz, computed as the gait player computes it (integer
+    nanoseconds, then seconds), so offline runs see exactly the values the stream carries. One
+    sample beyond ``t_end`` (and at least up to it) is included, for the look-ahead.
+
+    Parameters
+    ----------
+    reference : object with ``evaluate(t) -> (q, qd, qdd)`` on an array of times
+    rate_hz : float
+    t_end, t_start : float
+        s.
+    """
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ParameterError(f"rate_hz: expected a finite rate > 0, got {rate_hz!r}")
+    dt_ns = int(round(1e9 / rate_hz))
+    n = int(math.floor((t_end - t_start) * 1e9 / dt_ns + 1e-9)) + 2
+    t = sample_times(int(round(t_start * 1e9)), dt_ns, n)
+    q, qd, qdd = (np.asarray(x, dtype=float) for x in reference.evaluate(t))
+    return Samples(t, q, qd, qdd)
+
+
+def sample_times(start_ns: int, dt_ns: int, n: int) -> np.ndarray:
+    """t_k = (start_ns + k dt_ns) * 1e-9, k = 0..n-1: the player's sample times, s."""
+    return (int(start_ns) + np.arange(int(n), dtype=np.int64) * int(dt_ns)) * 1e-9
