@@ -10,8 +10,12 @@ plant_simulator:
     # initial_offset_deg: [5.0, -5.0, 0.0, 0.0, 0.0, 0.0]   # or explicit, clinical deg
     pelvis: held            # held | prescribed (the reference's pelvis vertical motion)
     cycles: 0               # gait cycles to run; 0 = the player's
-    command_timeout_s: 0.5  # s of wall time without a command before the safe torque
-    safe_torque: damping    # zero | damping (tau = -safe_damping * qd)
+    command_timeout_s: 0.5  # s: lock-step: wall time without the answer to a state before the
+                            # safe torque; real time: a stall this long is announced (command_timeout)
+    max_command_age_periods: 1  # real time: the oldest command applied, in control periods (a later
+                            # one is never held: the safe torque instead). PD with the paper's gains
+                            # at 1 kHz is stable with 1 period of delay, unstable with 2.
+    safe_torque: damping    # zero | damping (tau = -safe_damping * qd, recomputed every period)
     safe_damping: 20.0      # N m s / rad
     controller_name: exo_controller
     joints: [l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle]   # command array order
@@ -22,3 +26,7 @@ plant_simulator:
     startup_timeout_s: 60.0 # s
     executor: events        # events (rclpy EventsExecutor) | single
     clock_period_s: 0.01    # s, lock-step: /clock at multiples of 10 ms = 100 Hz (the player's rate)
+    record_window_steps: 200  # lock-step flow control: at most this many states ahead of what the
+                            # recorder acknowledged (below the publishers' 1000-message queues: a
+                            # slow or paused recorder slows the run, loses nothing); 0 = off
+    record_timeout_s: 10.0  # s: a recorder silent this long while the plant waits is given up

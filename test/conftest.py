@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_ros_common.domain import allocate_domain
+from exo_ros_common.domain import allocate_domain, release_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Real recorded walking data beside the project (CI has it; a user's fresh clone may not).
@@ -28,9 +28,11 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 @pytest.fixture
-def ros_domain() -> int:
-    """A fresh ROS_DOMAIN_ID for the node processes of one test."""
-    return allocate_domain()
+def ros_domain():
+    """A fresh ROS_DOMAIN_ID for the node processes of one test (freed after it)."""
+    domain = allocate_domain()
+    yield domain
+    release_domain(domain)
 
 
 @pytest.fixture

@@ -1,8 +1,14 @@
 """Starting and stopping real node processes in tests (not a test module).
 
-Each process: ``python -m <module> --ros-args --params-file config/<node>.yaml --params-file
-<overrides.yaml>``, its own session (start_new_session) so the whole group can be killed, the
-test's isolated environment (loopback discovery, the test's ROS_DOMAIN_ID, a log folder).
+Each process: ``python -m <pkg>.entry <node> --ros-args --params-file config/<node>.yaml
+--params-file <overrides.yaml>`` (what exo-bringup starts), its own session (start_new_session)
+so the whole group can be killed, the test's isolated environment (loopback discovery, the
+test's ROS_DOMAIN_ID, a log folder), and SIGINT / SIGTERM held pending across exec until the
+node's stop handlers are in (exo_ros_common.stop.block_for_child), as exo-bringup does.
+
+Tests synchronise on what they observe (a line in a node's log, a message on a topic, an event,
+a file), never on sleeps: :func:`wait_for` polls a condition with a generous deadline that only
+bounds a hang.
 """
 
 from __future__ import annotations
@@ -17,14 +23,14 @@ from pathlib import Path
 
 import yaml
 
+from exo_bringup.nodes import CONTROLLER, PLANT, PLAYER, RECORDER
 from exo_dynamics.config import config_path
+from exo_ros_common.stop import block_for_child
 
-NODES = {  # key: (module, ROS node name, parameter file)
-    "recorder": ("exo_bag.recorder_node", "recorder", "recorder.yaml"),
-    "controller": ("exo_control.controller_node", "exo_controller", "controller.yaml"),
-    "player": ("exo_gait_player.player_node", "gait_player", "gait_player.yaml"),
-    "plant": ("exo_sim.plant_node", "plant_simulator", "plant.yaml"),
-}
+NODES = {"recorder": RECORDER, "controller": CONTROLLER, "player": PLAYER, "plant": PLANT}
+#: Upper bound of any wait in a graph test: only a hang reaches it (a busy machine is slow, not
+#: this slow).
+DEADLINE_S = 120.0
 
 
 def ros_env(domain: int, tmp: Path) -> dict:
@@ -32,6 +38,27 @@ def ros_env(domain: int, tmp: Path) -> dict:
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
                ROS_LOG_DIR=str(tmp / "roslog"))
     return env
+
+
+def node_command(key: str, *param_files) -> list[str]:
+    table = NODES[key]
+    module, entry = table.module.split(":")
+    cmd = [sys.executable, "-m", module, entry, "--ros-args", "--params-file", str(config_path(table.params_file))]
+    for f in param_files:
+        cmd += ["--params-file", str(f)]
+    return cmd
+
+
+def wait_for(pred, what: str, timeout: float = DEADLINE_S, poll: float = 0.02):
+    """Poll ``pred()`` until it is true (returns its value); AssertionError after ``timeout``."""
+    t0 = time.monotonic()
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(poll)
 
 
 class Graph:
@@ -42,24 +69,33 @@ class Graph:
         self.tmp = tmp
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def start(self, key: str, **params) -> subprocess.Popen:
-        module, node, pfile = NODES[key]
-        over = self.tmp / f"{key}_params.yaml"
-        over.write_text(yaml.safe_dump({node: {"ros__parameters": params}}))
-        cmd = [sys.executable, "-m", module, "--ros-args", "--params-file", str(config_path(pfile)),
-               "--params-file", str(over)]
-        log = open(self.tmp / f"{key}.log", "w")
-        p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env,
-                             start_new_session=True)
+    def start(self, key: str, name: str | None = None, **params) -> subprocess.Popen:
+        name = name or key
+        over = self.tmp / f"{name}_params.yaml"
+        over.write_text(yaml.safe_dump({NODES[key].node: {"ros__parameters": params}}))
+        log = open(self.tmp / f"{name}.log", "w")
+        p = subprocess.Popen(node_command(key, over), stdout=log, stderr=subprocess.STDOUT, env=self.env,
+                             start_new_session=True, preexec_fn=block_for_child)
         log.close()
-        self.procs[key] = p
+        self.procs[name] = p
         return p
 
     def log(self, key: str) -> str:
-        return (self.tmp / f"{key}.log").read_text()
+        return (self.tmp / f"{key}.log").read_text(errors="replace")
 
-    def stop(self, key: str, sig=signal.SIGINT, timeout: float = 5.0) -> tuple[int, float]:
-        """Signal a node; return (exit code, seconds it took to exit)."""
+    def wait_log(self, key: str, text: str, timeout: float = DEADLINE_S) -> None:
+        """Until ``text`` appears in the node's log (fails early if the node exits without it)."""
+        def seen():
+            if text in self.log(key):
+                return True
+            if self.procs[key].poll() is not None and text not in self.log(key):
+                raise AssertionError(f"{key} exited ({self.procs[key].returncode}) before logging "
+                                     f"{text!r}:\n{self.log(key)[-2000:]}")
+            return False
+        wait_for(seen, f"{text!r} in the {key} log", timeout)
+
+    def stop(self, key: str, sig=signal.SIGINT, timeout: float = 10.0) -> tuple[int, float]:
+        """Signal a node; return (exit code, seconds it took to exit; -9 if it had to be killed)."""
         p = self.procs[key]
         t0 = time.monotonic()
         if p.poll() is None:

@@ -21,7 +21,7 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "exo-recorder = exo_bag.recorder_node:main",
+            "exo-recorder = exo_bag.entry:recorder",
         ],
     },
 )

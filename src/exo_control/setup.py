@@ -21,7 +21,7 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "exo-controller = exo_control.controller_node:main",
+            "exo-controller = exo_control.entry:controller",
         ],
     },
 )

@@ -22,7 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "exo-gait = exo_gait_player.cli:main",
-            "exo-gait-player = exo_gait_player.player_node:main",
+            "exo-gait-player = exo_gait_player.entry:gait_player",
         ],
     },
 )

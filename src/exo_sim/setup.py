@@ -22,7 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "exo-experiment = exo_sim.experiment_cli:main",
-            "exo-plant = exo_sim.plant_node:main",
+            "exo-plant = exo_sim.entry:plant",
         ],
     },
 )

@@ -1,16 +1,31 @@
-"""Recorder node: writes the run's topics into a rosbag2-compatible MCAP bag.
+"""Recorder node: writes the run's topics into a rosbag2-compatible MCAP bag, losing nothing.
 
 Raw (serialized) subscriptions, so messages go to disk as the CDR bytes that crossed the wire:
 a bag directory with ``metadata.yaml`` (rosbag2 version 9, storage ``mcap``) and
 ``<name>_0.mcap`` (profile ``ros2``, ``ros2msg`` schemas with full definitions, ``cdr``
 messages, each channel's ``offered_qos_profiles``; chunked, zstd-compressed). The run's
-settings (controller, gains, subject, seed, modes: the ``settings_json`` parameter) are stored
-in the bag (MCAP metadata record ``exo_run`` and ``custom_data`` of metadata.yaml).
+settings (the ``settings_json`` parameter) are stored in the bag (MCAP metadata record
+``exo_run`` and ``custom_data`` of metadata.yaml).
 
-SIGINT / SIGTERM finish the file; after a SIGKILL everything written more than
-``flush_period_s`` earlier is on disk and ``exo-analyze`` (or :func:`exo_bag.writer.recover_bag`)
-reads it back. Log time = receive time (wall clock, as ``ros2 bag record``); the analysis aligns
-streams by their header stamps. Parameters: config/recorder.yaml.
+Losing nothing:
+
+- every recorded topic is subscribed reliable and KEEP_ALL, and taken in batches
+  (:mod:`exo_bag.take`), thousands of messages per second on a busy machine;
+- the recorder acknowledges on ``/recorder/progress`` (sensor_msgs/TimeReference) the stamp of
+  the newest ``/joint_states`` it has written, every ``progress_every_n`` states and every 20 ms:
+  the lock-step plant never runs more than its ``record_window_steps`` ahead of it, so however
+  slow (or paused) the recorder is, the publishers' queues cannot overflow;
+- what each topic received and lost (from the publishers' sequence numbers: real-time runs can
+  lose messages by nature) is written at the end into the bag (MCAP metadata ``exo_recording``,
+  ``custom_data.recording_json`` of metadata.yaml, and a ``recording`` event on
+  ``/exo_sim/events`` inside the bag), and printed;
+- on SIGINT / SIGTERM it takes what is still queued (up to ``drain_timeout_s``), then finishes
+  the file; after a SIGKILL everything written more than ``flush_period_s`` earlier is on disk
+  and ``exo-analyze`` (or :func:`exo_bag.writer.recover_bag`) reads it back.
+
+Log time = receive time (wall clock, as ``ros2 bag record``); the analysis aligns streams by
+their header stamps. Parameters: :data:`exo_bag.recorder_params.RECORDER`
+(``config/recorder.yaml``).
 """
 
 from __future__ import annotations
@@ -18,32 +33,31 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import struct
 import sys
 import time
 from datetime import datetime
 from pathlib import Path
 
 from rclpy.node import Node
+from sensor_msgs.msg import TimeReference
+from std_msgs.msg import String
 
-from exo_ros_common.interfaces import (CLOCK, DESIRED, EVENTS, EVENTS_QOS, LATCHED_QOS, REFERENCE,
-                                       STATE, STREAM_QOS, commands_topic, controller_state_topic)
-from exo_ros_common.node_main import declare, run
+from exo_ros_common.interfaces import (EVENTS, EVENTS_QOS, LATCHED_QOS, PROGRESS, PROGRESS_QOS,
+                                       RECORD_LATCHED_QOS, RECORD_QOS, REFERENCE, STATE, STREAM_QOS)
+from exo_ros_common.messages import time_msg
+from exo_ros_common.node_main import declare_all, run
 
+from .recorder_params import RECORDER
+from .take import BatchTaker
 from .writer import BagWriter
 
-#: The stack's topics and their types (recorded by default).
-DEFAULT_TOPICS = {
-    CLOCK: "rosgraph_msgs/msg/Clock",
-    STATE: "sensor_msgs/msg/JointState",
-    DESIRED: "sensor_msgs/msg/JointState",
-    REFERENCE: "std_msgs/msg/String",
-    commands_topic(): "std_msgs/msg/Float64MultiArray",
-    controller_state_topic(): "trajectory_msgs/msg/JointTrajectory",
-    EVENTS: "std_msgs/msg/String",
-    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
-}
-#: Topics whose publishers keep history for late joiners (the rest: STREAM_QOS).
-_QOS = {REFERENCE: LATCHED_QOS, EVENTS: EVENTS_QOS}
+#: Topics whose publishers keep history for late joiners: their offered QoS (the rest: STREAM_QOS).
+_LATCHED = {REFERENCE: LATCHED_QOS, EVENTS: EVENTS_QOS}
+#: Longest time between two acknowledgements while states arrive, s.
+PROGRESS_PERIOD_S = 0.02
+#: How long a batch wait blocks when nothing arrives, s (the stop flag is seen this often).
+TAKE_TIMEOUT_S = 0.05
 
 
 def message_class(type_name: str):
@@ -52,56 +66,109 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
+def header_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialized message that starts with a std_msgs/Header (JointState):
+    after the 4-byte encapsulation, int32 sec and uint32 nanosec (little or big endian)."""
+    endian = "<" if cdr[1] == 1 else ">"
+    sec, nsec = struct.unpack_from(endian + "iI", cdr, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 class Recorder(Node):
     """Records the configured topics until shutdown."""
 
+    PARAMETERS = RECORDER
+
     def __init__(self, **kwargs):
-        super().__init__("recorder", **kwargs)
-        bag_dir = declare(self, "bag_dir", "", "bag directory to create; empty = "
-                          "bags/rosbag2_<date>-<time>", read_only=True)
-        topics = declare(self, "topics", [f"{t}={ty}" for t, ty in DEFAULT_TOPICS.items()],
-                         "topic=pkg/msg/Type entries to record", read_only=True)
-        settings = declare(self, "settings_json", "{}", "run settings to store in the bag (JSON)",
-                           read_only=True)
-        flush = declare(self, "flush_period_s", 0.5, "longest time a message stays only in memory, s",
-                        read_only=True)
-        compression = declare(self, "compression", "zstd", "zstd | lz4 | none", read_only=True)
-        nice = declare(self, "nice", 10, "scheduling niceness added to this process: the recorder is not "
-                       "latency-critical (deep queues), the control loop is", read_only=True)
-        if nice:
-            os.nice(int(nice))
-        if not bag_dir:
-            bag_dir = str(Path("bags") / datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
-        try:
-            run_settings = json.loads(settings)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"settings_json: expected a JSON object, got {exc}") from None
+        super().__init__(RECORDER.node, **kwargs)
+        p = declare_all(self, RECORDER)
+        if p["nice"]:
+            os.nice(int(p["nice"]))
+        bag_dir = p["bag_dir"] or str(Path("bags") / datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+        settings = p["settings_json"]
+        self.progress_every = p["progress_every_n"]
+        self.drain_timeout = p["drain_timeout_s"]
         # flattened for metadata.yaml readers, and verbatim (typed) for exo-analyze
-        self.writer = BagWriter(bag_dir, compression=compression, flush_period_s=flush,
-                                settings={**run_settings, "settings_json": settings})
+        self.writer = BagWriter(bag_dir, compression=p["compression"], flush_period_s=p["flush_period_s"],
+                                settings={**json.loads(settings), "settings_json": settings})
         self.bag_dir = bag_dir
-        self.counts: dict[str, int] = {}
-        for entry in topics:
+        self.taker = BatchTaker(self)
+        self.channels: list[int] = []
+        self.state_index = None
+        for entry in p["topics"]:
             topic, _, type_name = entry.partition("=")
-            qos = _QOS.get(topic, STREAM_QOS)
-            channel = self.writer.add_topic(topic, type_name, [qos])
-            self.counts[topic] = 0
-            self.create_subscription(message_class(type_name), topic,
-                                     self._callback(topic, channel), qos, raw=True)
-        self.get_logger().info(f"recording {len(topics)} topics to {bag_dir}")
+            offered = _LATCHED.get(topic, STREAM_QOS)
+            self.channels.append(self.writer.add_topic(topic, type_name, [offered]))
+            qos = RECORD_LATCHED_QOS if topic in _LATCHED else RECORD_QOS
+            index = self.taker.subscribe(topic, message_class(type_name), qos)
+            if topic == STATE:
+                self.state_index = index
+        self.events_channel = next((c for c, e in zip(self.channels, p["topics"])
+                                    if e.partition("=")[0] == EVENTS), None)
+        self.progress_pub = self.create_publisher(TimeReference, PROGRESS, PROGRESS_QOS)
+        self.newest_state_ns: int | None = None
+        self.acked_ns: int | None = None
+        self.states_since_ack = 0
+        self.last_ack = time.monotonic()
+        self.get_logger().info(f"recording {len(self.channels)} topics to {bag_dir}")
 
-    def _callback(self, topic: str, channel: int):
-        def cb(data: bytes) -> None:
-            self.writer.write(channel, data, time.time_ns())
-            self.counts[topic] += 1
-        return cb
+    # ------------------------------------------------------------------ the loop
+    def record(self, timeout_s: float) -> int:
+        """Take and write what has arrived (waiting up to ``timeout_s``); return the count."""
+        batch = self.taker.take(timeout_s)
+        now_ns = time.time_ns()
+        for index, data, received_ns in batch:
+            self.writer.write(self.channels[index], data, received_ns or now_ns)
+            if index == self.state_index:
+                try:
+                    self.newest_state_ns = header_stamp_ns(data)
+                except (struct.error, IndexError):
+                    pass
+                self.states_since_ack += 1
+        self._acknowledge()
+        return len(batch)
 
+    def _acknowledge(self, force: bool = False) -> None:
+        if self.newest_state_ns is None or self.newest_state_ns == self.acked_ns:
+            return
+        now = time.monotonic()
+        if force or self.states_since_ack >= self.progress_every or now - self.last_ack >= PROGRESS_PERIOD_S:
+            msg = TimeReference(source=str(self.bag_dir))
+            msg.header.stamp = time_msg(time.time_ns())
+            msg.time_ref = time_msg(self.newest_state_ns)
+            self.progress_pub.publish(msg)
+            self.acked_ns, self.states_since_ack, self.last_ack = self.newest_state_ns, 0, now
+
+    def spin(self, executor) -> None:
+        """One iteration of the node's loop (exo_ros_common.node_main.run): record, then serve
+        the node's own entities (parameters, publishers)."""
+        self.record(TAKE_TIMEOUT_S)
+        executor.spin_once(timeout_sec=0)
+
+    # ------------------------------------------------------------------ the end
     def close(self) -> None:
-        """Finish the bag (called on shutdown by exo_ros_common.node_main.run)."""
-        if not self.writer.closed:
-            self.writer.close()
-            # stderr, not the ROS logger: the context may already be shut down by a signal
-            print(f"[recorder] bag closed: {self.bag_dir} {self.counts}", file=sys.stderr, flush=True)
+        """Take what is still queued, then finish the bag with what was received and lost."""
+        if self.writer.closed:
+            return
+        deadline = time.monotonic() + self.drain_timeout
+        quiet = 0
+        while time.monotonic() < deadline and quiet < 3:
+            quiet = quiet + 1 if self.record(0.02) == 0 else 0
+        losses = self.taker.losses()
+        lost = {t: c["lost"] for t, c in losses.items() if c["lost"]}
+        summary = {"event": "recording", "t_s": 0.0, "bag": str(self.bag_dir), "topics": losses,
+                   "lost_total": sum(lost.values())}
+        if self.events_channel is not None:  # into the bag's own event stream, for exo-analyze
+            from rclpy.serialization import serialize_message
+
+            self.writer.write(self.events_channel, serialize_message(String(data=json.dumps(summary))),
+                              time.time_ns())
+        self.writer.close(final_metadata={"topics": losses, "lost_total": summary["lost_total"]})
+        self.taker.destroy()
+        received = {t: c["received"] for t, c in losses.items()}
+        # stderr, not the ROS logger: the context may already be shut down
+        print(f"[recorder] bag closed: {self.bag_dir} received {received}; "
+              f"lost {lost if lost else 'nothing'}", file=sys.stderr, flush=True)
 
 
 def main(args=None) -> int:

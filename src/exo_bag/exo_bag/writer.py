@@ -76,6 +76,7 @@ _VERSION = "0.1.0"
 #: Library string in the MCAP header.
 LIBRARY = f"exo_bag/{_VERSION} (exo stack); mcap-python/{_MCAP_VERSION}"
 #: Name of the MCAP Metadata record that holds the run settings.
+RECORDING_METADATA_NAME = "exo_recording"
 RUN_METADATA_NAME = "exo_run"
 #: rosbag2 metadata.yaml version written (ROS 2 Jazzy).
 METADATA_VERSION = 9
@@ -766,8 +767,13 @@ class BagWriter:
         if track and self._pending_signal is not None and not self._critical:
             self._raise_pending_signal()
 
-    def close(self) -> None:
-        """Finish the bag: last chunk, summary, footer, final metadata.yaml. Idempotent."""
+    def close(self, final_metadata: Mapping[str, Any] | None = None) -> None:
+        """Finish the bag: last chunk, summary, footer, final metadata.yaml. Idempotent.
+
+        ``final_metadata`` (for example what the recording received and lost per topic) is
+        stored as the MCAP Metadata record ``exo_recording`` (``{"json": <JSON>}``) and as
+        ``recording_json`` in ``custom_data`` of metadata.yaml.
+        """
         with self._lock:
             if self._closed or self._closing:
                 return
@@ -777,6 +783,10 @@ class BagWriter:
             if self._flusher is not threading.current_thread():
                 self._flusher.join()
             with self._lock:
+                if final_metadata is not None:
+                    text = json.dumps(final_metadata, sort_keys=True)
+                    self._writer.add_metadata(RECORDING_METADATA_NAME, {"json": text})
+                    self._custom_data["recording_json"] = text
                 self._writer.add_metadata("rosbag2", {
                     "serialized_metadata": _yaml_dump(self._metadata_dict()),
                     "ROS_DISTRO": self._ros_distro,

@@ -1,16 +1,26 @@
-"""``exo-bringup``: start the four nodes as separate processes, run, stop, report.
+"""``exo-bringup``: start the four nodes as separate processes, run, stop them in order, report.
 
 One run per requested controller: recorder, controller, gait player and plant simulator start
 as separate processes with the parameter files of ``config/`` (plus ``--params-file`` extras and
 the command-line choices), on a ROS_DOMAIN_ID of their own with loopback-only discovery and a
-temporary log folder. The plant starts stepping once everyone is connected and exits when the
-requested cycles are done; the others are then stopped with SIGINT (SIGKILL after a grace
-period). Any node that fails (non-zero exit, or a hang) fails the whole command loudly, with
-the tail of its log. Each run leaves a bag in ``--bag-dir`` and, unless ``--no-analyze``, its
-metrics are printed (``exo-analyze``).
+temporary log folder. Every option, parameter file and input file is checked first, against the
+nodes' own parameter tables (:mod:`exo_bringup.nodes`): a bad one is a one-line error naming the
+option or file, node and parameter, and nothing is started (exit code 2).
+
+The plant steps once everyone is connected and exits when the requested cycles are done; then
+the gait player, the controller and, last, the recorder (which takes what is still queued and
+finishes the bag) are stopped with SIGINT, each waited for; SIGKILL only after ``--stop-timeout``
+seconds, and said so. If the controller dies during a run the plant goes on with the safe
+torque to the end of the run (recorded); a recorder that dies is reported too. SIGINT or
+SIGTERM to exo-bringup stops the nodes the same way (plant first, recorder last).
+
+Exit code: 0 when every run finished and every node exited cleanly (a stop by a signal
+included); 3 if a run diverged (after the analysis); 1 if a node failed (which one is said,
+with the tail of its log); 2 for a rejected input. Each run leaves a bag in ``--bag-dir`` and,
+unless ``--no-analyze``, its metrics are printed (``exo-analyze``).
 
 On a ROS 2 Jazzy install the same graph starts with
-``ros2 launch exo_sim exo_bringup.launch.py controller:=ct``.
+``ros2 launch exo_bringup exo_bringup.launch.py controller:=ct``.
 
 Examples::
 
@@ -29,41 +39,34 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
 import yaml
 
-from exo_control.gains import Gains, read_ros_parameters
 from exo_control.laws import LAW_NAMES
 from exo_dynamics.config import config_path
-from exo_dynamics.errors import ConfigFileError
+from exo_ros_common import stop
+from exo_ros_common.params import ParameterFileError, read_parameter_file
 
-NODES = (  # (name, module, parameter file)
-    ("recorder", "exo_bag.recorder_node", "recorder.yaml"),
-    ("controller", "exo_control.controller_node", "controller.yaml"),
-    ("gait_player", "exo_gait_player.player_node", "gait_player.yaml"),
-    ("plant", "exo_sim.plant_node", "plant.yaml"),
-)
+from .nodes import BY_NAME, NODES, PLANT, RECORDER, STOP_ORDER
 
-
-class BringupError(RuntimeError):
-    """A node failed or hung."""
+#: Plant exit codes (exo_sim.stepping).
+PLANT_DIVERGED = 3
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child, between fork and exec
-    """Linux: the node gets SIGTERM if the bringup dies, even by SIGKILL (no orphan nodes)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+class InputError(ValueError):
+    """A rejected option, parameter file or input file (one line)."""
 
 
-def _raise_on_signal(signum, frame):
-    raise KeyboardInterrupt(f"signal {signum}")
+@dataclass
+class NodeOutcome:
+    name: str
+    code: int | None = None
+    how: str = ""          # "finished", "SIGINT 0.12 s", "killed after 5 s", "died"
+    log: Path | None = None
 
 
 @dataclass
@@ -71,12 +74,118 @@ class RunResult:
     controller: str
     bag_dir: Path
     wall_s: float
-    exit_codes: dict
-    logs: dict
+    nodes: dict = field(default_factory=dict)   # name -> NodeOutcome
+    interrupted: bool = False
+    diverged: bool = False
+    failures: list = field(default_factory=list)
+
+    @property
+    def exit_codes(self) -> dict:
+        return {n: o.code for n, o in self.nodes.items()}
+
+    def describe(self) -> str:
+        order = [n for n in STOP_ORDER if n in self.nodes]
+        return ", ".join(f"{self.nodes[n].name} exit {self.nodes[n].code} ({self.nodes[n].how})" for n in order)
 
 
-def run_graph(controller: str, bag_dir: Path, args, log_dir: Path, env: dict) -> RunResult:
-    """One run of the four-node graph; raises BringupError if a node fails."""
+def _child_setup() -> None:  # pragma: no cover - runs in the child, between fork and exec
+    """Signals held (pending, not lost) until the node's stop handlers are in; and the node gets
+    SIGTERM if the bringup dies, even by SIGKILL (Linux PR_SET_PDEATHSIG): no orphan nodes."""
+    stop.block_for_child()
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+# ---------------------------------------------------------------------------- validation
+def _check_values(values: dict, node: str, where: str) -> list[str]:
+    table = BY_NAME.get(node)
+    if table is None:
+        return [f"{where}: expected parameters of the nodes {sorted(BY_NAME)}, got a section {node!r}"]
+    return table.errors(values, where)
+
+
+def _param_files(args) -> dict[str, dict[str, dict]]:
+    """Every parameter file to pass (config/ defaults, then ``--params-file`` extras), checked."""
+    files: dict[str, dict[str, dict]] = {}
+    problems = []
+    paths = [config_path(t.params_file) for t in NODES] + [Path(p) for p in args.params_file]
+    for path in paths:
+        try:
+            sections = read_parameter_file(path)
+        except ParameterFileError as exc:
+            raise InputError(str(exc)) from None
+        for node, values in sections.items():
+            if node == "**":  # wildcard: each parameter must belong to some node
+                for name, v in values.items():
+                    owners = [t for t in NODES if name in t.names or name == "use_sim_time"]
+                    if not owners:
+                        problems.append(f"{path}: /**.{name}: expected a parameter of one of the nodes, got "
+                                        f"an unknown name")
+                    problems += [e for t in owners for e in t.errors({name: v}, str(path))]
+                continue
+            problems += _check_values(values, node, str(path))
+        files[str(path)] = sections
+    if problems:
+        raise InputError(problems[0] + (f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""))
+    return files
+
+
+def _writable_dir(path: Path, option: str) -> None:
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path}: expected a directory, got an existing file")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {path}: expected a writable directory, got no write permission in {probe}")
+
+
+def validate(args) -> dict:
+    """Check everything before any node starts; return the parsed parameter files.
+
+    Raises
+    ------
+    InputError
+        One line: the option or file, the node and parameter, what was expected and what was given.
+    """
+    from exo_dynamics import ExoModel
+    from exo_dynamics.errors import ExoError
+
+    files = _param_files(args)
+    for option, subject in (("--subject", args.subject), ("--controller-subject", args.controller_subject)):
+        if subject:
+            try:
+                ExoModel.from_subject(subject)
+            except (ExoError, OSError) as exc:
+                raise InputError(f"{option} {subject}: {exc}") from None
+    if args.trajectory:
+        from exo_gait_player.reference import GaitReference
+
+        try:
+            GaitReference.load(args.trajectory)
+        except (ExoError, OSError, UnicodeDecodeError, ValueError) as exc:
+            raise InputError(f"--trajectory {args.trajectory}: {str(exc).splitlines()[0]}") from None
+    _writable_dir(args.bag_dir, "--bag-dir")
+    for option in ("timeout", "stop_timeout", "realtime_lead"):
+        v = getattr(args, option)
+        if not v > 0:
+            raise InputError(f"--{option.replace('_', '-')}: expected seconds > 0, got {v}")
+    problems = []
+    for node, values in _overrides(args, LAW_NAMES[0], Path("bag")).items():
+        values = {k: v for k, v in values.items() if k not in ("settings_json",)}
+        problems += _check_values(values, node, "command line")
+    if problems:
+        raise InputError(problems[0])
+    return files
+
+
+# ---------------------------------------------------------------------------- one run
+def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
+    """This run's choices as ``{node: parameters}`` (one more parameter file, the last one)."""
     lockstep = args.mode == "lockstep"
     player = {"use_sim_time": lockstep, "cycles": args.cycles}
     if args.trajectory:
@@ -91,79 +200,162 @@ def run_graph(controller: str, bag_dir: Path, args, log_dir: Path, env: dict) ->
         plant["initial_offset_deg"] = [float(x) for x in args.initial_offset_deg]
     ctrl = {"controller": controller, "subject": args.controller_subject or args.subject,
             "pelvis": args.pelvis}
-    params = read_ros_parameters(config_path("controller.yaml"), "exo_controller")
-    for extra in args.params_file:
+    recorder = {"bag_dir": str(bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}
+    return {"recorder": recorder, "exo_controller": ctrl, "gait_player": player, "plant_simulator": plant}
+
+
+def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
+    """The run's settings stored in the bag."""
+    from exo_control.gains import Gains
+    from exo_sim.plant import EFFORT_CONVENTION
+
+    params = {}
+    for sections in files.values():
+        params.update(sections.get("exo_controller", {}))
+    gains = Gains.from_parameters(params, "controller parameters")
+    return {"controller": controller, "subject": args.subject, "controller_subject": ctrl["subject"],
+            "mode": args.mode, "control_rate_hz": float(args.control_rate), "seed": args.seed,
+            "initial_offset_deg": [float(x) for x in args.initial_offset_deg] if args.initial_offset_deg else None,
+            "cycles": args.cycles, "trajectory": args.trajectory or f"normative@{args.speed:g}",
+            "speed_m_s": args.speed, "pelvis": args.pelvis, "gains": gains.to_dict(),
+            "effort_convention": EFFORT_CONVENTION, "started": datetime.now().isoformat(timespec="seconds")}
+
+
+class Graph:
+    """The node processes of one run; stopped in order (SIGKILL only as the last resort)."""
+
+    def __init__(self, env: dict, log_dir: Path, tag: str, stop_timeout: float):
+        self.env, self.log_dir, self.tag, self.stop_timeout = env, log_dir, tag, stop_timeout
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.outcomes: dict[str, NodeOutcome] = {}
+
+    def start(self, table, param_files: list[str]) -> None:
+        module, entry = table.module.split(":")
+        cmd = [sys.executable, "-m", module, entry, "--ros-args"]
+        for f in param_files:
+            cmd += ["--params-file", f]
+        log = self.log_dir / f"{self.tag}_{table.node}.log"
+        with open(log, "w") as f:
+            self.procs[table.node] = subprocess.Popen(
+                cmd, stdout=f, stderr=subprocess.STDOUT, env=self.env, start_new_session=True,
+                preexec_fn=_child_setup if sys.platform == "linux" else None)
+        self.outcomes[table.node] = NodeOutcome(table.node, log=log)
+
+    def poll(self) -> dict[str, int]:
+        """Nodes that have exited since the last call: name -> exit code."""
+        out = {}
+        for name, p in self.procs.items():
+            o = self.outcomes[name]
+            if o.code is None and p.poll() is not None:
+                o.code, o.how = p.returncode, "exited by itself"
+                out[name] = p.returncode
+        return out
+
+    def stop(self, name: str) -> None:
+        """SIGINT, wait up to the stop timeout, SIGKILL as the last resort (said so)."""
+        p, o = self.procs.get(name), self.outcomes.get(name)
+        if p is None or o.code is not None:
+            return
+        t0 = time.monotonic()
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
         try:
-            params.update(read_ros_parameters(extra, "exo_controller"))
-        except ConfigFileError:  # the extra file may configure other nodes only
-            pass
-    settings = {"controller": controller, "subject": args.subject,
-                "controller_subject": ctrl["subject"], "mode": args.mode,
-                "control_rate_hz": float(args.control_rate), "seed": args.seed,
-                "initial_offset_deg": plant.get("initial_offset_deg"), "cycles": args.cycles,
-                "trajectory": args.trajectory or f"normative@{args.speed:g}", "speed_m_s": args.speed,
-                "pelvis": args.pelvis, "gains": Gains.from_parameters(params, "controller parameters").to_dict(),
-                "effort_convention": "joint_states effort = torque held over the control period ending at the stamp",
-                "started": datetime.now().isoformat(timespec="seconds")}
-    recorder = {"bag_dir": str(bag_dir), "settings_json": json.dumps(settings),
-                "use_sim_time": False}
-    overrides = {"recorder": recorder, "controller": ctrl, "gait_player": player, "plant": plant}
-    # this run's choices, as one more parameter file (the later file wins): YAML keeps the types
-    node_names = {"recorder": "recorder", "controller": "exo_controller",
-                  "gait_player": "gait_player", "plant": "plant_simulator"}
+            p.wait(timeout=self.stop_timeout)
+            o.code, o.how = p.returncode, f"stopped by SIGINT in {time.monotonic() - t0:.2f} s"
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+            o.code, o.how = -9, f"KILLED: no exit within {self.stop_timeout:g} s of SIGINT"
+
+    def stop_all(self) -> None:
+        for name in STOP_ORDER:
+            self.stop(name)
+
+    def kill_all(self) -> None:
+        for name, p in self.procs.items():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait()
+                o = self.outcomes[name]
+                if o.code is None:
+                    o.code, o.how = -9, "KILLED (the bringup was ending)"
+
+
+def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, env: dict) -> RunResult:
+    """One run of the four-node graph, stopped in order; the outcome of every node."""
+    overrides = _overrides(args, controller, bag_dir)
+    overrides["recorder"]["settings_json"] = json.dumps(_settings(args, controller, files,
+                                                                  overrides["exo_controller"]))
     run_params = log_dir / f"{controller}_run_parameters.yaml"
-    run_params.write_text(yaml.safe_dump({node_names[n]: {"ros__parameters": v}
-                                          for n, v in overrides.items()}, sort_keys=False))
-    procs, logs, files = {}, {}, []
+    run_params.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in overrides.items()},
+                                         sort_keys=False))
+    extra = [str(Path(p).resolve()) for p in args.params_file]
+    graph = Graph(env, log_dir, controller, args.stop_timeout)
+    result = RunResult(controller, bag_dir, 0.0, graph.outcomes)
     t0 = time.monotonic()
+    plant = PLANT.node
     try:
-        for name, module, pfile in NODES:
-            cmd = [sys.executable, "-m", module, "--ros-args", "--params-file", str(config_path(pfile))]
-            for extra in args.params_file:
-                cmd += ["--params-file", str(extra)]
-            cmd += ["--params-file", str(run_params)]
-            logs[name] = log_dir / f"{controller}_{name}.log"
-            f = open(logs[name], "w")
-            files.append(f)
-            procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env,
-                                           start_new_session=True,
-                                           preexec_fn=_die_with_parent if sys.platform == "linux" else None)
+        for table in NODES:
+            graph.start(table, [str(config_path(table.params_file)), *extra, str(run_params)])
         deadline = time.monotonic() + args.timeout
-        while procs["plant"].poll() is None:  # any node dying early ends the run at once
-            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
-            if dead:
+        while True:
+            dead = {n: c for n, c in graph.poll().items() if n != plant}
+            for name, code in dead.items():
+                result.failures.append(f"{name} died during the run (exit {code})")
+            if dead and (RECORDER.node in dead or not _plant_started(graph)):
+                print(f"exo-bringup: {controller}: {', '.join(dead)} died "
+                      f"{'before the run started' if not _plant_started(graph) else '(no recording)'}; "
+                      f"stopping the run", file=sys.stderr, flush=True)
+                break
+            for name, code in dead.items():
+                # the controller or the player died: the plant goes on (safe torque) to the end
+                # of its run, which the bag records; the failure is reported afterwards
+                print(f"exo-bringup: {controller}: {name} died (exit {code}); the plant goes on to "
+                      f"the end of the run", file=sys.stderr, flush=True)
+            if graph.outcomes[plant].code is not None:
+                graph.outcomes[plant].how = "finished the run" if graph.outcomes[plant].code in (
+                    0, PLANT_DIVERGED) else "FAILED"
+                break
+            if stop.requested():
+                result.interrupted = True
                 break
             if time.monotonic() > deadline:
-                raise BringupError(f"plant did not finish within {args.timeout} s")
+                result.failures.append(f"the plant did not finish within --timeout {args.timeout:g} s")
+                break
             time.sleep(0.05)
-        time.sleep(0.3)  # let the last messages reach the recorder
-        for name in ("gait_player", "controller", "recorder"):
-            if procs[name].poll() is None:
-                procs[name].send_signal(signal.SIGINT)
-        deadline = time.monotonic() + args.stop_timeout
-        for name, p in procs.items():
-            try:
-                p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
+        graph.stop_all()
     finally:
-        for name, p in procs.items():
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-                p.returncode = -9 if p.returncode in (None, 0) else p.returncode
-        for f in files:
-            f.close()
-    codes = {name: p.returncode for name, p in procs.items()}
-    result = RunResult(controller, bag_dir, time.monotonic() - t0, codes, logs)
-    failed = {n: c for n, c in codes.items() if c != 0}
-    if failed:
-        tails = "\n".join(f"--- {n} (exit {c}), {logs[n]}:\n" + "".join(open(logs[n]).readlines()[-15:])
-                          for n, c in failed.items())
-        raise BringupError(f"node(s) failed: {failed}\n{tails}")
+        graph.kill_all()
+    result.wall_s = time.monotonic() - t0
+    pc = graph.outcomes[plant].code
+    result.diverged = pc == PLANT_DIVERGED
+    for name, o in graph.outcomes.items():
+        if o.code not in (0, None) and not (name == plant and o.code == PLANT_DIVERGED):
+            if not any(f.startswith(name) for f in result.failures):
+                result.failures.append(f"{name} exit {o.code} ({o.how})")
     return result
 
 
+def _plant_started(graph: Graph) -> bool:
+    """The plant has started stepping (its log says so)."""
+    log = graph.outcomes[PLANT.node].log
+    try:
+        return "event started" in log.read_text(errors="replace")
+    except OSError:
+        return False
+
+
+def _tail(path: Path, n: int = 15) -> str:
+    try:
+        return "".join(path.read_text(errors="replace").splitlines(keepends=True)[-n:])
+    except OSError:
+        return ""
+
+
+# ---------------------------------------------------------------------------- command line
 def _parser() -> argparse.ArgumentParser:
     doc = __doc__.split("\n\n")
     p = argparse.ArgumentParser(prog="exo-bringup", description="\n\n".join(doc[:2]),
@@ -184,44 +376,65 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--params-file", action="append", default=[], help="extra ROS parameter file(s)")
     p.add_argument("--bag-dir", type=Path, default=Path("bags"), help="where the bags go (default bags/)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")
-    p.add_argument("--timeout", type=float, default=300.0, help="s before a hung run is killed")
-    p.add_argument("--stop-timeout", type=float, default=5.0, help="s for the nodes to stop after SIGINT")
+    p.add_argument("--timeout", type=float, default=300.0, help="s before a hung run is stopped")
+    p.add_argument("--stop-timeout", type=float, default=5.0,
+                   help="s each node gets to exit after SIGINT before SIGKILL")
     p.add_argument("--no-analyze", action="store_true", help="only record, print counts")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    stop.install()
     args = _parser().parse_args(argv)
-    # SIGTERM / SIGHUP end the bringup through its `finally` blocks, which stop every node
-    previous = {sig: signal.signal(sig, _raise_on_signal) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
-        return _run(args)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        files = validate(args)
+    except InputError as exc:
+        print(f"exo-bringup: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    if stop.requested():
+        return EXIT_OK
+    return _run(args, files)
 
 
-def _run(args) -> int:
-    from exo_ros_common.domain import isolated_environment
+def _run(args, files) -> int:
+    from exo_ros_common.domain import isolated_environment, release_domain
 
     log_dir = Path(tempfile.mkdtemp(prefix="exo_bringup_"))
     env = isolated_environment(args.domain_id, str(log_dir))
-    print(f"exo-bringup: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, localhost discovery, logs in {log_dir}")
+    try:
+        return _run_all(args, files, log_dir, env)
+    finally:
+        if args.domain_id is None:
+            release_domain(int(env["ROS_DOMAIN_ID"]))
+
+
+def _run_all(args, files, log_dir: Path, env: dict) -> int:
+    print(f"exo-bringup: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, localhost discovery, logs in {log_dir}",
+          flush=True)
     stamp = datetime.now().strftime("%Y%m%d_%H%M%S")
     results = []
-    try:
-        for law in args.controller:
-            bag = args.bag_dir / f"{stamp}_{Path(args.subject).stem}_{law}"
-            print(f"exo-bringup: {law}: running the graph ({args.mode}) -> {bag}", flush=True)
-            res = run_graph(law, bag, args, log_dir, env)
-            results.append(res)
-            print(f"exo-bringup: {law}: done in {res.wall_s:.1f} s, every node exited with 0", flush=True)
-    except BringupError as exc:
-        print(f"exo-bringup: FAILED: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt as exc:
-        print(f"exo-bringup: interrupted ({exc or 'SIGINT'}); every node stopped", file=sys.stderr)
-        return 130
+    for law in args.controller:
+        if stop.requested():
+            break
+        bag = args.bag_dir / f"{stamp}_{Path(args.subject).stem}_{law}"
+        print(f"exo-bringup: {law}: running the graph ({args.mode}) -> {bag}", flush=True)
+        res = run_graph(law, bag, args, files, log_dir, env)
+        results.append(res)
+        what = "interrupted by a signal; " if res.interrupted else ""
+        print(f"exo-bringup: {law}: {what}done in {res.wall_s:.1f} s; nodes stopped in order: {res.describe()}",
+              flush=True)
+        if res.diverged:
+            print(f"exo-bringup: {law}: the legs DIVERGED (the run ended early; its bag says when)",
+                  file=sys.stderr, flush=True)
+        if res.failures:
+            tails = "\n".join(f"--- {o.name} (exit {o.code}), {o.log}:\n{_tail(o.log)}"
+                              for o in res.nodes.values() if o.code not in (0, None, PLANT_DIVERGED))
+            print(f"exo-bringup: {law}: FAILED: {'; '.join(res.failures)}\n{tails}", file=sys.stderr, flush=True)
+            return EXIT_FAILED
+    if stop.requested():
+        print("exo-bringup: stopped by a signal; every node stopped in order, every bag finished", flush=True)
+        return EXIT_OK
+    code = EXIT_DIVERGED if any(r.diverged for r in results) else EXIT_OK
     bags = [r.bag_dir for r in results]
     if args.no_analyze:
         from exo_bag.reader import summarize_bag
@@ -230,10 +443,11 @@ def _run(args) -> int:
             s = summarize_bag(b)
             counts = {name: t.message_count for name, t in s.topics.items()}
             print(f"{b}: {counts}")
-        return 0
+        return code
     from exo_analysis.cli import main as analyze
 
-    return analyze([str(b) for b in bags] + ["--out", str(args.bag_dir / f"{stamp}_analysis")])
+    analyzed = analyze([str(b) for b in bags] + ["--out", str(args.bag_dir / f"{stamp}_analysis")])
+    return code or analyzed
 
 
 if __name__ == "__main__":

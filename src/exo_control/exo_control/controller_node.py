@@ -19,7 +19,8 @@ and skipped; the node does not die on one bad message.
 ``controller`` can be changed at run time (``ros2 param set /exo_controller controller pd_g``,
 or an rclpy parameter client); an invalid value or type is rejected with a reason and the
 running law is unchanged; the new law acts from the next state on. ``kp``, ``kd`` and
-``torque_limit`` can be changed the same way. Parameters: config/controller.yaml.
+``torque_limit`` can be changed the same way. Parameters:
+:data:`exo_control.controller_params.CONTROLLER` (``config/controller.yaml``).
 """
 
 from __future__ import annotations
@@ -34,66 +35,35 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from exo_dynamics import ExoModel
 from exo_dynamics.errors import ExoError
 from exo_dynamics.joints import JOINT_NAMES
-from exo_ros_common.interfaces import (DEFAULT_CONTROLLER_NAME, EVENTS, EVENTS_QOS, LATCHED_QOS,
-                                       REFERENCE, STATE, STREAM_QOS, command_layout, commands_topic,
+from exo_ros_common.interfaces import (CONTROL_QOS, EVENTS, EVENTS_QOS, LATCHED_QOS, REFERENCE,
+                                       STATE, STREAM_QOS, command_layout, commands_topic,
                                        controller_state_topic)
 from exo_ros_common.messages import NameMap, stamp_ns
-from exo_ros_common.node_main import check_joints, declare, run, validate_with
+from exo_ros_common.node_main import declare_all, run
 
+from .controller_params import CONTROLLER
 from .gains import Gains
 from .laws import LAW_NAMES, make_law
-
-
-def _check_vector(name: str):
-    """A parameter check: ``name`` (kp, kd or torque_limit) as :class:`Gains` validates it."""
-    def check(v):
-        ok = {"kp": [1.0] * 6, "kd": [1.0] * 6, "torque_limit": [0.0] * 6}
-        ok[name] = v
-        try:
-            Gains(ok["kp"], ok["kd"], ok["torque_limit"], source="parameter")
-        except ExoError as exc:
-            return str(exc).split(": ", 1)[-1]
-        return None
-
-    return check
 
 
 class Controller(Node):
     """One control law on the measured state, one command per state."""
 
+    PARAMETERS = CONTROLLER
+
     def __init__(self, **kwargs):
-        super().__init__(DEFAULT_CONTROLLER_NAME if "name" not in kwargs else kwargs.pop("name"), **kwargs)
-        validate_with(self, {
-            "controller": lambda v: None if v in LAW_NAMES else f"expected one of {LAW_NAMES}, got {v!r}",
-            "kp": _check_vector("kp"), "kd": _check_vector("kd"), "torque_limit": _check_vector("torque_limit"),
-            "pelvis": lambda v: None if v in ("held", "prescribed") else f"expected held or prescribed, got {v!r}",
-            "joints": check_joints,
-            "state_every_n": lambda v: None if isinstance(v, int) and v >= 1 else f"expected an integer >= 1, got {v!r}",
-        })
-        self.law_name = declare(self, "controller", "ct", "control law: pd | pd_g | ct (changeable at run time)")
-        self.joints = list(declare(self, "joints", list(JOINT_NAMES),
-                                   "joint order of the effort command array", read_only=True))
-        defaults = Gains.default()
-        kp = declare(self, "kp", defaults.kp.tolist(), "proportional gains, N m/rad (joints order)")
-        kd = declare(self, "kd", defaults.kd.tolist(), "derivative gains, N m s/rad (joints order)")
-        lim = declare(self, "torque_limit", defaults.torque_limit.tolist(),
-                      "per-joint torque saturation, N m; 0 = none")
-        subject = declare(self, "subject", "M01", "the controller's model: preset or subject YAML",
-                          read_only=True)
-        exo = declare(self, "exoskeleton", True, "include the exoskeleton masses in the model",
-                      read_only=True)
-        self.pelvis = declare(self, "pelvis", "held", "held | prescribed: compensate the reference's "
-                              "pelvis vertical motion (computed torque)", read_only=True)
-        name = declare(self, "controller_name", DEFAULT_CONTROLLER_NAME,
-                       "topic prefix: /<controller_name>/commands", read_only=True)
-        self.state_every = declare(self, "state_every_n", 10, "publish the controller state for every "
-                                   "n-th state (10: 100 Hz at a 1 kHz loop, enough for live plots; "
-                                   "each message costs the loop a DDS publish)", read_only=True)
-        self.model = ExoModel.from_subject(subject, exoskeleton=exo)
+        super().__init__(kwargs.pop("name", CONTROLLER.node), **kwargs)
+        p = declare_all(self, CONTROLLER)
+        self.law_name = p["controller"]
+        self.joints = list(p["joints"])
+        self.pelvis = p["pelvis"]
+        self.state_every = p["state_every_n"]
+        name = p["controller_name"]
+        self.model = ExoModel.from_subject(p["subject"], exoskeleton=p["exoskeleton"])
         self.dynamics = self.model.leg_dynamics()
         # joint order of the command array <-> the model's joint order
         self.order = [JOINT_NAMES.index(j) for j in self.joints]
-        self.gains = Gains(kp, kd, lim, source="parameters")
+        self.gains = Gains(p["kp"], p["kd"], p["torque_limit"], source="parameters")
         self.laws = {n: make_law(n, self.dynamics, self.gains) for n in LAW_NAMES}
         self.add_post_set_parameters_callback(self.on_parameters_set)
         self.names = NameMap(JOINT_NAMES)
@@ -107,7 +77,9 @@ class Controller(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, commands_topic(name), STREAM_QOS)
         self.state_pub = self.create_publisher(JointTrajectory, controller_state_topic(name), STREAM_QOS)
         self.create_subscription(String, REFERENCE, self.on_reference, LATCHED_QOS)
-        self.create_subscription(JointState, STATE, self.on_state, STREAM_QOS)
+        # the latest state only: after a stall the controller answers the current state, never
+        # a backlog of stale ones (the plant would drop them)
+        self.create_subscription(JointState, STATE, self.on_state, CONTROL_QOS)
         self.get_logger().info(f"law {self.law_name}, model {self.model.subject.name}, "
                                f"commands on {commands_topic(name)}")
         self.law_event()

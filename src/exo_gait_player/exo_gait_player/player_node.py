@@ -9,7 +9,7 @@
   stamped with the sample time. Samples are scheduled by elapsed clock time: a clock jump of
   several periods publishes every sample it skipped, so the stream has no gaps.
 
-Parameters (config/gait_player.yaml): reference_file, speed_m_s, cycles, rate_hz, start_time_s.
+Parameters: :data:`exo_gait_player.player_params.PLAYER` (``config/gait_player.yaml``).
 """
 
 from __future__ import annotations
@@ -24,35 +24,23 @@ from sensor_msgs.msg import JointState
 from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.interfaces import DESIRED, LATCHED_QOS, REFERENCE, STREAM_QOS
 from exo_ros_common.messages import joint_state
-from exo_ros_common.node_main import declare, run, validate_with
+from exo_ros_common.node_main import declare_all, run
 
+from .player_params import PLAYER
 from .reference import GaitReference, encode_broadcast
-
-
-def _positive(v):
-    return None if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else \
-        f"expected a finite number > 0, got {v!r}"
 
 
 class GaitPlayer(Node):
     """Publishes the reference (latched) and its samples at ``rate_hz``."""
 
+    PARAMETERS = PLAYER
+
     def __init__(self, **kwargs):
-        super().__init__("gait_player", **kwargs)
-        validate_with(self, {"rate_hz": _positive, "speed_m_s": _positive,
-                             "cycles": lambda v: None if isinstance(v, int) and v >= 1 else
-                             f"expected an integer >= 1, got {v!r}"})
-        path = declare(self, "reference_file", "", "processed reference (.json from exo-gait); "
-                       "empty = the embedded normative model", read_only=True)
-        speed = declare(self, "speed_m_s", 1.2, "walking speed of the embedded model, m/s "
-                        "(sets its cycle duration)", read_only=True)
-        self.cycles = declare(self, "cycles", 1, "number of gait cycles to play", read_only=True)
-        self.rate_hz = declare(self, "rate_hz", 100.0, "desired-trajectory rate, Hz", read_only=True)
-        start = declare(self, "start_time_s", 0.0, "clock time of phase 0 of the first cycle, s; "
-                        "on the wall clock (use_sim_time false) 0 means now + realtime_lead_s",
-                        read_only=True)
-        lead = declare(self, "realtime_lead_s", 3.0, "wall-clock runs: seconds from start-up to phase 0, "
-                       "so that every node is connected", read_only=True)
+        super().__init__(PLAYER.node, **kwargs)
+        p = declare_all(self, PLAYER)
+        path, speed, start, lead = p["reference_file"], p["speed_m_s"], p["start_time_s"], p["realtime_lead_s"]
+        self.cycles = p["cycles"]
+        self.rate_hz = p["rate_hz"]
         if path:
             self.reference = GaitReference.load(path)
         else:

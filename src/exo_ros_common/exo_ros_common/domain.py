@@ -11,7 +11,7 @@ import fcntl
 import os
 import tempfile
 
-_HELD: list = []
+_HELD: dict[int, object] = {}
 
 
 def allocate_domain(lo: int = 20, hi: int = 101) -> int:
@@ -23,9 +23,16 @@ def allocate_domain(lo: int = 20, hi: int = 101) -> int:
         except OSError:
             f.close()
             continue
-        _HELD.append(f)
+        _HELD[domain] = f
         return domain
     raise RuntimeError(f"no free ROS_DOMAIN_ID in [{lo}, {hi}]: too many runs on this machine")
+
+
+def release_domain(domain: int) -> None:
+    """Give a domain from :func:`allocate_domain` back (its processes must be gone)."""
+    f = _HELD.pop(domain, None)
+    if f is not None:
+        f.close()
 
 
 def isolated_environment(domain: int | None = None, log_dir: str | None = None) -> dict[str, str]:

@@ -3,11 +3,19 @@
 Graph (lock-step, simulated time)::
 
     gait player --/gait_reference (latched)--> controller, plant
-    gait player --/desired_joint_states (100 Hz)--> recorder (and the controller's fallback)
+    gait player --/desired_joint_states (100 Hz)--> recorder
     plant --/clock, /joint_states (control rate)--> controller, player, recorder
     controller --/<name>/commands (Float64MultiArray, one torque per joint)--> plant
     controller --/<name>/controller_state (JointTrajectory: reference, feedback, error, output)
-    plant --/exo_sim/events (String, JSON)--> recorder
+    plant, controller --/exo_sim/events (String, JSON)--> recorder
+    recorder --/recorder/progress (TimeReference: newest state written)--> plant (flow control)
+
+Queues: publishers keep the last 1,000 messages for reliable delivery; the recorder subscribes
+with KEEP_ALL (it must lose nothing), the two ends of the control loop with depth 1 (the
+controller answers the latest state, the plant applies the latest command: never a backlog of
+stale ones after a stall). In lock-step the plant never runs more than its ``record_window``
+(fewer than the publishers' 1,000) states ahead of what the recorder acknowledged, so no queue can
+overflow whatever the recorder's pace.
 
 Every command answers one state: its layout carries that state's stamp,
 ``layout.dim[0] = {label: "joints@<stamp_ns>", size: 6, stride: 6}`` (consumers that read only
@@ -28,28 +36,28 @@ from __future__ import annotations
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
 
-REFERENCE = "/gait_reference"
-DESIRED = "/desired_joint_states"
-STATE = "/joint_states"
-CLOCK = "/clock"
-EVENTS = "/exo_sim/events"
-DEFAULT_CONTROLLER_NAME = "exo_controller"
+from .topics import (CLOCK, DEFAULT_CONTROLLER_NAME, DEFAULT_TOPICS, DESIRED, EVENTS,  # noqa: F401
+                     PROGRESS, REFERENCE, STATE, commands_topic, controller_state_topic)
 
-
-
-def commands_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
-    """``/<controller_name>/commands`` (the ros2_control forward-command convention)."""
-    return f"/{controller_name}/commands"
-
-
-def controller_state_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
-    return f"/{controller_name}/controller_state"
-
-
-#: Streams of the control loop: reliable, deep enough that a momentarily slow subscriber (the
-#: recorder) loses nothing at 1 kHz.
+#: Publishers of the streams: reliable, the last 1,000 messages kept for a slow subscriber.
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: The control loop's own subscriptions (controller: states; plant: commands): the latest only.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: The recorder's subscriptions: every message, however far behind it is (and, for the latched
+#: topics, what was published before it joined).
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+RECORD_LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: The recorder's acknowledgements on PROGRESS (sensor_msgs/TimeReference: ``time_ref`` = stamp of
+#: the newest state written, ``source`` = the bag): the lock-step plant's flow control.
+PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: The reference: published once, delivered to late joiners.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,

@@ -1,63 +1,71 @@
-"""The main loop of every node, and parameter declaration.
+"""The main loop of every node, and parameter declaration from the node's table.
 
 Spin pattern (shared/spec/ROS2_ON_THIS_MACHINE.md): ``while rclpy.ok():
-executor.spin_once(timeout_sec=0.1)`` inside ``try / except (KeyboardInterrupt,
-ExternalShutdownException) / finally: rclpy.try_shutdown()``. One change, measured here: rclpy's
-own signal handlers shut the context down from inside the signal, possibly while the
-EventsExecutor is in the middle of ``spin_once``; that hung a controller at the end of a 1 kHz
-run in about 1 of 20 stops. So the nodes install their own SIGINT / SIGTERM handlers, which only
-set a flag; the loop sees it within 0.1 s and shuts down from the main thread, outside the
-executor (exit code 0).
+executor.spin_once(timeout_sec=0.1)`` inside ``try / finally: rclpy.try_shutdown()``. Stop
+signals are a flag (:mod:`exo_ros_common.stop`, installed by the entry point before any heavy
+import): rclpy's own handlers would shut the context down from inside the signal, possibly while
+the EventsExecutor is in ``spin_once`` (that hung a controller in about 1 of 20 stops here). The
+loop sees the flag within 0.1 s and winds down from the main thread: the node's ``close()`` (a
+recorder finishes its bag), then every publisher waits (bounded) until what it published has
+been acknowledged by its reliable subscribers, so that nothing published before the stop is lost
+when the process exits; exit code 0.
+
+A node may give ``spin(executor)`` (one iteration of its own loop, for example a recorder taking
+messages in batches) and ``close()``. A start-up failure is one line on stderr (``<node>: cannot
+start: <reason>``) and exit code 2 for a rejected parameter, 1 otherwise; an exception escaping a
+callback is reported and the node goes on.
 """
 
 from __future__ import annotations
 
 import os
-import signal
 import sys
+import time
 from typing import Any, Callable
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from exo_dynamics.errors import ExoError
 
-def declare(node: Node, name: str, default: Any, description: str, *, read_only: bool = False):
-    """Declare one parameter with its description; return its (start-up) value."""
-    node.declare_parameter(name, default, ParameterDescriptor(description=description,
-                                                              read_only=read_only))
-    return node.get_parameter(name).value
+from . import stop
+from .params import NodeParameters
+
+#: Longest time a stopping node waits for its publishers' messages to be acknowledged, s.
+FLUSH_TIMEOUT_S = 1.0
 
 
-def validate_with(node: Node, checks: dict[str, Callable[[Any], str | None]]) -> None:
-    """Install one set-parameters callback running ``checks[name](value)`` for the named parameters.
+def declare_all(node: Node, table: NodeParameters) -> dict[str, Any]:
+    """Declare every parameter of ``table`` on ``node`` (descriptions, read-only flags) with its
+    check, for start-up values and run-time changes alike; return ``{name: value}``.
 
-    A check returns None to accept or a reason string to reject; the reason goes back to the
-    caller (``ros2 param set`` prints it) and the parameter keeps its value. Must be called
-    before the parameters are declared, so that invalid start-up values are rejected too.
+    The check runs in a set-parameters callback registered before the declarations, so an
+    invalid start-up value is rejected too (``InvalidParameterValueException`` with the reason).
     """
+    specs = {s.name: s for s in table.specs}
 
     def callback(params) -> SetParametersResult:
         for p in params:
-            check = checks.get(p.name)
-            if check is not None:
-                reason = check(p.value)
+            spec = specs.get(p.name)
+            if spec is not None:
+                reason = spec.validate(p.value)
                 if reason:
                     return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(callback)
-
-
-def check_joints(v) -> str | None:
-    """A ``joints`` parameter check: the six actuated joints, in any order."""
-    from exo_dynamics.joints import JOINT_NAMES
-
-    if sorted(v) != sorted(JOINT_NAMES):
-        return f"expected the six joints {list(JOINT_NAMES)} in any order, got {list(v)}"
-    return None
+    values = {}
+    for s in table.specs:
+        descriptor = ParameterDescriptor(description=s.description, read_only=s.read_only,
+                                         dynamic_typing=s.dynamic_typing)
+        node.declare_parameter(s.name, s.default, descriptor)
+        values[s.name] = node.get_parameter(s.name).value
+    return values
 
 
 def make_executor(kind: str = "events"):
@@ -69,15 +77,35 @@ def make_executor(kind: str = "events"):
     return SingleThreadedExecutor()
 
 
+def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
+    """Wait until every publisher's messages are acknowledged by its reliable subscribers (all
+    publishers together at most ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
+        try:
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        except Exception:  # noqa: BLE001 - best effort on the way out (a destroyed publisher)
+            pass
+
+
+def _name(node, factory=None) -> str:
+    """The node's name, or its table's (the node may have failed before it had one)."""
+    if node is not None:
+        return node.get_name()
+    return getattr(getattr(factory, "PARAMETERS", None), "node", "node")
+
+
 def run(node_factory: Callable[[], Node], args: list[str] | None = None, executor: str = "events",
         done: Callable[[Node], bool] | None = None) -> int:
-    """Init rclpy, build the node, spin until shutdown (signal) or ``done(node)``; return 0.
+    """Init rclpy, build the node, spin until a stop signal or ``done(node)``; return the exit code.
 
-    Exceptions from the node's construction are reported on stderr with exit code 1 (the
-    bringup fails loudly on them); an exception escaping a callback is reported and the node goes
-    on (callbacks handle bad messages themselves; this is the safety net); a signal is a normal
-    stop.
+    The exit code is the node's ``exit_code`` attribute (0 if it has none) after a normal end or a
+    stop signal; 2 if a parameter was rejected at start-up; 1 for any other start-up failure.
     """
+    stop.install()  # the entry point did already; harmless again (in-process use)
     argv = list(args if args is not None else sys.argv)
     user = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if "-h" in user or "--help" in user:
@@ -85,12 +113,8 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, executo
         print((module.__doc__ if module is not None and module.__doc__ else "") +
               "\nUsage: <executable> [--ros-args --params-file FILE -p name:=value ...]")
         return 0
-    stop = []
-
-    def on_signal(signum, frame):
-        stop.append(signum)
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    if stop.requested():
+        return 0
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
@@ -98,38 +122,46 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, executo
         node = node_factory()
         ex = make_executor(os.environ.get("EXO_EXECUTOR") or getattr(node, "executor_kind", executor))
         ex.add_node(node)
+        spin = getattr(node, "spin", None) or (lambda e: e.spin_once(timeout_sec=0.1))
         errors = 0
-        while rclpy.ok() and not stop:
+        while rclpy.ok() and not stop.requested():
             try:
-                ex.spin_once(timeout_sec=0.1)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                raise
+                spin(ex)
+            except ExternalShutdownException:
+                break
             except Exception as exc:  # noqa: BLE001 - one bad callback must not kill the node
                 errors += 1
                 if errors <= 5 or errors % 1000 == 0:
                     import traceback
 
-                    print(f"{node.get_name()}: error in a callback ({errors} so far), going on: "
+                    print(f"{_name(node)}: error in a callback ({errors} so far), going on: "
                           f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}",
                           file=sys.stderr, flush=True)
             if done is not None and done(node):
                 break
         code = getattr(node, "exit_code", 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         code = getattr(node, "exit_code", 0) if node is not None else 0
-    except Exception as exc:  # noqa: BLE001 - report any start-up failure loudly
+    except ParameterException as exc:
+        print(f"{_name(node, node_factory)}: cannot start: invalid parameter: {exc}".replace("\n", " "),
+              file=sys.stderr, flush=True)
+        code = 2
+    except (ExoError, OSError, ValueError) as exc:
+        print(f"{_name(node, node_factory)}: cannot start: {exc}".replace("\n", " "), file=sys.stderr, flush=True)
+        code = 1
+    except Exception as exc:  # noqa: BLE001 - an unexpected failure: the whole story
         import traceback
 
         traceback.print_exc()
-        print(f"{getattr(node, 'get_name', lambda: 'node')()}: fatal: {exc}", file=sys.stderr)
+        print(f"{_name(node, node_factory)}: fatal: {exc}", file=sys.stderr, flush=True)
         code = 1
     finally:
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            if rclpy.ok():
+                flush_publishers(node)
             node.destroy_node()
         rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
     return code

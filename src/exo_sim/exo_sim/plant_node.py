@@ -1,34 +1,27 @@
 """Plant simulator node: integrates the 9-DOF model's legs under the received torques.
 
 Publishes ``/joint_states`` (all nine coordinates named; position, velocity, and as effort the
-torque held over the control period that ended at the stamp, N m) and, in lock-step mode,
-``/clock``: whenever the simulated time is a multiple of ``clock_period_s`` (default 0.01 s:
-100 Hz, all the 100 Hz desired stream needs; a /clock message per 1 ms step would cost the graph
-a DDS message per step in every simulated-time subscriber) and at the last state.
+torque held over the control period that ended at the stamp, N m; ``header.frame_id =
+"safe_torque"`` on states that result from the safe torque) and, in lock-step mode, ``/clock``
+whenever the simulated time is a multiple of ``clock_period_s`` (100 Hz by default) and at the
+last state. Subscribes ``/<controller_name>/commands`` (the latest only), ``/gait_reference``
+and the recorder's ``/recorder/progress``.
 
-``mode: lockstep`` (default): simulated time. The plant publishes /clock(t_k) and the state at
-t_k, then waits for the controller's command answering that state (a command carries the stamp
-of the state it answers, see exo_ros_common.interfaces; stale answers are dropped) and only then
-advances one control period. Results are deterministic and independent of machine load. It
-starts once the reference has arrived and every topic of ``wait_for_topics`` has its
-subscribers, and stops after ``cycles`` gait cycles (from the reference), the last state being
-the one at least one control period after the last 100 Hz sample (so that sample's torque is
-recorded), then exits with code 0.
+The stepping protocol (lock-step handshake, stale commands, the watchdog and the safe torque,
+the recorder's flow control, real-time pacing, catch-up and stalls) is
+:class:`exo_sim.stepping.Stepper`, a plain class tested without ROS; this node converts messages
+and timer calls for it. It starts once the reference has arrived and every topic of
+``wait_for_topics`` has its subscribers, and ends after ``cycles`` gait cycles (the last state
+at least one control period after the last 100 Hz sample, so that sample's torque is recorded):
+exit code 0, or 3 if the legs diverged. In lock-step, with a recorder in the graph (a publisher on
+``/recorder/progress`` at the start), it never runs more than ``record_window_steps`` states
+ahead of what the recorder has written, and holds its end until the recorder has the last
+state. In real time it first measures what one period costs it (``calibration`` event; a rate
+it cannot sustain is said there and in the ``finished`` event).
 
-``mode: realtime``: wall clock. A timer at the control rate advances the legs by the control
-periods that elapsed since the reference's epoch (catching up after VM stalls instead of
-drifting; every period's state is published), always with the latest command (zero-order
-hold). Timing statistics (achieved rate, period error, missed periods) go into the ``finished``
-event.
-
-A missing command (controller dead or stalled) never hangs the plant: after
-``command_timeout_s`` (wall time) it applies the safe torque (``zero``, or ``damping``: tau =
--safe_damping x qd per joint), marks every state that results from it (``header.frame_id =
-"safe_torque"``), publishes a ``command_timeout`` event, and goes on stepping with the safe torque
-at one control period per period of wall time until a command answering the current state
-arrives (``commands_resumed``) or the run ends. A malformed command or reference is logged and
-ignored. Divergence ends the run with a ``diverged`` event. Events: ``/exo_sim/events``
-(std_msgs/String, JSON). Parameters: config/plant.yaml (all read at start-up).
+Events: ``/exo_sim/events`` (std_msgs/String, JSON): started, calibration, command_timeout,
+commands_resumed, stall, recorder_stalled, diverged, finished. A malformed command or reference
+is logged and ignored. Parameters: :data:`exo_sim.plant_params.PLANT` (``config/plant.yaml``).
 """
 
 from __future__ import annotations
@@ -38,146 +31,88 @@ import math
 import time
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float64MultiArray, String
 
 from exo_dynamics import ExoModel
 from exo_dynamics.errors import ExoError
 from exo_dynamics.joints import JOINT_NAMES
-from exo_ros_common.interfaces import (CLOCK, CLOCK_QOS, DEFAULT_CONTROLLER_NAME, EVENTS,
-                                       EVENTS_QOS, LATCHED_QOS, REFERENCE, STATE, STREAM_QOS,
+from exo_ros_common.interfaces import (CLOCK, CLOCK_QOS, CONTROL_QOS, EVENTS, EVENTS_QOS, LATCHED_QOS,
+                                       PROGRESS, PROGRESS_QOS, REFERENCE, STATE, STREAM_QOS,
                                        command_stamp, commands_topic)
-from exo_ros_common.messages import joint_state, time_msg
-from exo_ros_common.node_main import check_joints, declare, run, validate_with
+from exo_ros_common.messages import joint_state, stamp_ns, time_msg
+from exo_ros_common.node_main import declare_all, run
 
 from .plant import EFFORT_CONVENTION, SteppedPlant, initial_offsets_deg
+from .plant_params import PLANT, parse_wait
+from .stepping import EXIT_ERROR, Mode, SafeTorque, Stepper, SteppingSettings
 
-DEFAULT_WAIT = ["/clock=2", "/joint_states=2", "/exo_controller/commands=2",
-                "/exo_controller/controller_state=1", "/desired_joint_states=1", "/exo_sim/events=1"]
-
-
-def _one_of(*values):
-    return lambda v: None if v in values else f"expected one of {values}, got {v!r}"
-
-
-def _positive(v):
-    return None if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else \
-        f"expected a finite number > 0, got {v!r}"
-
-
-def _parse_wait(entries) -> list[tuple[str, int]] | str:
-    """``topic=count`` entries as (topic, count) pairs, or the reason they are malformed."""
-    out = []
-    for e in entries:
-        topic, _, count = e.partition("=")
-        if not topic.startswith("/") or not (count or "1").isdigit():
-            return f"expected entries '/topic=count', got {e!r}"
-        out.append((topic, int(count or 1)))
-    return out
-
-
-def _offsets_check(v):
-    if v is None:
-        return None
-    try:
-        initial_offsets_deg(0, v)
-    except (ExoError, TypeError, ValueError) as exc:
-        return str(exc)
-    return None
+#: Real time: a plant whose own work takes more than this share of a period cannot keep up
+#: (the controller, the recorder and DDS need the rest).
+SUSTAINABLE_SHARE = 0.5
 
 
 class PlantSimulator(Node):
     """The plant: lock-step (simulated time) or real-time stepping of the legs."""
 
+    PARAMETERS = PLANT
+
     def __init__(self, **kwargs):
-        super().__init__("plant_simulator", **kwargs)
-        validate_with(self, {
-            "mode": _one_of("lockstep", "realtime"), "safe_torque": _one_of("zero", "damping"),
-            "pelvis": _one_of("held", "prescribed"), "executor": _one_of("events", "single"),
-            "control_rate_hz": _positive, "max_plant_dt": _positive, "command_timeout_s": _positive,
-            "startup_timeout_s": _positive,
-            "safe_damping": lambda v: None if isinstance(v, float) and math.isfinite(v) and v >= 0
-            else f"expected a finite damping >= 0 N m s/rad, got {v!r}",
-            "seed": lambda v: None if isinstance(v, int) and v >= 0 else f"expected an integer >= 0, got {v!r}",
-            "clock_period_s": lambda v: None if isinstance(v, float) and math.isfinite(v) and v >= 0
-            else f"expected a finite number of seconds >= 0, got {v!r}",
-            "cycles": lambda v: None if isinstance(v, int) and v >= 0 else f"expected an integer >= 0, got {v!r}",
-            "initial_offset_deg": _offsets_check, "joints": check_joints,
-            "wait_for_topics": lambda v: _parse_wait(v) if isinstance(_parse_wait(v), str) else None,
-        })
-        ro = dict(read_only=True)
-        self.mode = declare(self, "mode", "lockstep", "lockstep (simulated time) | realtime (wall clock)", **ro)
-        subject = declare(self, "subject", "M01", "the simulated subject: preset or YAML path", **ro)
-        exo = declare(self, "exoskeleton", True, "include the exoskeleton masses", **ro)
-        self.rate = declare(self, "control_rate_hz", 1000.0, "torque loop rate, Hz", **ro)
-        self.max_dt = declare(self, "max_plant_dt", 1e-3, "largest RK4 sub-step, s", **ro)
-        self.declare_parameter("initial_offset_deg", None, ParameterDescriptor(
-            dynamic_typing=True, read_only=True,
-            description="initial offsets l_hip..r_ankle, clinical deg; unset = uniform +/-5 deg "
-                        "drawn with `seed` (trial 0 of the offline runner)"))
-        seed = declare(self, "seed", 0, "seed of the initial offsets", **ro)
-        self.offsets = initial_offsets_deg(seed, self.get_parameter("initial_offset_deg").value)
-        self.seed = seed
-        self.pelvis = declare(self, "pelvis", "held", "held | prescribed (the reference's pelvis y0(t))", **ro)
-        self.timeout = declare(self, "command_timeout_s", 0.5,
-                               "wall time without a command before the safe torque is applied, s", **ro)
-        self.safe = declare(self, "safe_torque", "damping", "zero | damping: torque when commands stop", **ro)
-        self.safe_damping = declare(self, "safe_damping", 20.0, "damping of the safe torque, N m s/rad", **ro)
-        self.cycles_override = declare(self, "cycles", 0, "gait cycles to run; 0 = the reference's", **ro)
-        name = declare(self, "controller_name", DEFAULT_CONTROLLER_NAME, "topic prefix of the commands", **ro)
-        joints = declare(self, "joints", list(JOINT_NAMES),
-                         "joint order of the command array (the controller's `joints`)", **ro)
-        self.cmd_order = [list(joints).index(j) for j in JOINT_NAMES]
-        self.wait_for = _parse_wait(declare(self, "wait_for_topics", DEFAULT_WAIT,
-                                            "topic=count: subscriber counts to wait for before starting", **ro))
-        self.startup_timeout = declare(self, "startup_timeout_s", 60.0, "give up waiting, s", **ro)
-        self.executor_kind = declare(self, "executor", "events", "events | single", **ro)
-        clock_period = declare(self, "clock_period_s", 0.01, "lock-step: publish /clock when the "
-                               "simulated time is a multiple of this (0.01 = 100 Hz, the desired "
-                               "stream's rate; 0 = every control period)", **ro)
-        self.clock_period_ns = int(round(clock_period * 1e9))
-        self.model = ExoModel.from_subject(subject, exoskeleton=exo)
+        super().__init__(PLANT.node, **kwargs)
+        p = declare_all(self, PLANT)
+        self.mode = Mode(p["mode"])
+        self.rate = p["control_rate_hz"]
+        self.max_dt = p["max_plant_dt"]
+        self.offsets = initial_offsets_deg(p["seed"], p["initial_offset_deg"])
+        self.seed = p["seed"]
+        self.pelvis = p["pelvis"]
+        self.cycles_override = p["cycles"]
+        self.cmd_order = [list(p["joints"]).index(j) for j in JOINT_NAMES]
+        self.wait_for = parse_wait(p["wait_for_topics"])
+        self.startup_timeout = p["startup_timeout_s"]
+        self.executor_kind = p["executor"]
+        self.settings = SteppingSettings(
+            mode=self.mode, command_timeout_s=p["command_timeout_s"],
+            max_command_age=p["max_command_age_periods"], safe_torque=SafeTorque(p["safe_torque"]),
+            safe_damping=p["safe_damping"], record_window=p["record_window_steps"],
+            record_timeout_s=p["record_timeout_s"], clock_period_ns=int(round(p["clock_period_s"] * 1e9)))
+        self.model = ExoModel.from_subject(p["subject"], exoskeleton=p["exoskeleton"])
         self.plant: SteppedPlant | None = None
-        self.phase = "waiting"      # waiting -> running -> done
+        self.stepper: Stepper | None = None
         self.end_k = 0
         self.epoch_ns = 0
-        self.finished = False
-        self.finish_wall = 0.0
         self.exit_code = 0
-        self.waiting_since = None   # wall time the current state was published (lock-step)
-        self.degraded = False       # lock-step without commands (after a timeout)
-        self.degraded_timer = None
-        self.safe_steps = self.bad_commands = self.stale_commands = 0
-        self.latest_cmd: np.ndarray | None = None
-        self.latest_cmd_wall = 0.0
-        self.stats = {"ticks": 0, "missed_periods": 0, "period_errors_us": []}
+        self.finish_wall: float | None = None
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, STATE, STREAM_QOS)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
         self.create_subscription(String, REFERENCE, self.on_reference, LATCHED_QOS)
-        self.cmd_topic = commands_topic(name)
-        self.create_subscription(Float64MultiArray, self.cmd_topic, self.on_command, STREAM_QOS)
+        self.cmd_topic = commands_topic(p["controller_name"])
+        self.create_subscription(Float64MultiArray, self.cmd_topic, self.on_command, CONTROL_QOS)
+        self.create_subscription(TimeReference, PROGRESS, self.on_progress, PROGRESS_QOS)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.start_wall = time.monotonic()
-        self.watchdog = self.create_timer(0.05, self.on_watchdog, clock=self.wall)
-        self.ticker = None
-        self.last_tick = None
-        self.get_logger().info(f"plant {self.model.subject.name}, {self.mode}, {self.rate:g} Hz")
+        self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.wall)
+        self.pacer = None
+        self.get_logger().info(f"plant {self.model.subject.name}, {self.mode.value}, {self.rate:g} Hz")
 
-    # ------------------------------------------------------------------ events
-    def event(self, kind: str, **data) -> None:
-        t = self.plant.t if self.plant is not None else 0.0
-        self.event_pub.publish(String(data=json.dumps({"event": kind, "t_s": t, **data})))
+    # ------------------------------------------------------------------ the stepper's sink
+    def state(self, stamp, names, position, velocity, effort, safe: bool) -> None:
+        self.state_pub.publish(joint_state(stamp, names, position, velocity, effort,
+                                           "safe_torque" if safe else ""))
+
+    def clock(self, stamp) -> None:
+        self.clock_pub.publish(ClockMsg(clock=time_msg(stamp)))
+
+    def event(self, kind: str, t_s: float, **data) -> None:
+        self.event_pub.publish(String(data=json.dumps({"event": kind, "t_s": t_s, **data})))
         self.get_logger().info(f"event {kind} {data if data else ''}".strip())
-
-    @property
-    def stamp_ns(self) -> int:
-        """Stamp of the current state."""
-        return self.epoch_ns + self.plant.t_ns
+        if kind == "finished":
+            self.finish_wall = time.monotonic()
+            self.exit_code = self.stepper.exit_code if self.stepper is not None else 0
 
     # ------------------------------------------------------------------ start-up
     def on_reference(self, msg: String) -> None:
@@ -201,159 +136,104 @@ class PlantSimulator(Node):
     def _missing(self) -> list[str]:
         """wait_for_topics entries not satisfied yet (the clock only matters in lock-step)."""
         return [f"{t}={c}" for t, c in self.wait_for
-                if not (t == CLOCK and self.mode != "lockstep") and self.count_subscribers(t) < c]
+                if not (t == CLOCK and self.mode is not Mode.LOCKSTEP) and self.count_subscribers(t) < c]
+
+    def _calibrate(self) -> dict:
+        """Real time: the plant's own cost of one period (integration, message, publish-sized
+        work), measured on a copy of the plant before the run."""
+        probe = SteppedPlant(self.model, self.plant.reference, self.rate, self.max_dt, self.offsets, self.pelvis)
+        n, t0 = 0, time.perf_counter()
+        while n < 20 or (time.perf_counter() - t0 < 0.1 and n < 500):
+            probe.advance(np.zeros(6))
+            names, pos, vel, eff = probe.joint_state()
+            joint_state(0, names, pos, vel, eff)
+            n += 1
+        cost = (time.perf_counter() - t0) / n
+        period = 1.0 / self.rate
+        return {"period_cost_us": cost * 1e6, "period_us": period * 1e6,
+                "sustainable": cost <= SUSTAINABLE_SHARE * period}
 
     def start(self) -> None:
-        self.run_start_wall = time.monotonic()
-        self.event("started", mode=self.mode, subject=self.model.subject.name,
+        extra = {}
+        epoch_s = 0.0
+        if self.mode is Mode.REALTIME:
+            extra = self._calibrate()
+            epoch_s = time.monotonic() + (self.epoch_ns - time.time_ns()) * 1e-9
+        flow = self.mode is Mode.LOCKSTEP and self.count_publishers(PROGRESS) > 0
+        self.stepper = Stepper(self.plant, self.settings, self, self.end_k, self.epoch_ns, epoch_s, flow)
+        self.event("started", 0.0, mode=self.mode.value, subject=self.model.subject.name,
                    control_rate_hz=self.rate, initial_offset_deg=self.offsets.tolist(), seed=self.seed,
                    pelvis=self.pelvis, end_s=self.end_k * self.plant.period_ns * 1e-9,
-                   effort_convention=EFFORT_CONVENTION)
-        if self.mode == "lockstep":
-            self.publish_state()
-        else:  # poll at 1 kHz until the reference's epoch; the control-rate timer starts there
-            self.ticker = self.create_timer(min(1e-3, 1.0 / self.rate), self.on_tick, clock=self.wall)
+                   effort_convention=EFFORT_CONVENTION, flow_control=self.stepper.flow_control,
+                   max_command_age_periods=self.settings.max_command_age,
+                   safe_torque=self.settings.safe_torque.value)
+        if extra:
+            self.event("calibration", 0.0, **extra)
+            if not extra["sustainable"]:
+                self.get_logger().warning(
+                    f"real time at {self.rate:g} Hz is more than this machine sustains: one period costs "
+                    f"the plant {extra['period_cost_us']:.0f} us of {extra['period_us']:.0f} us")
+        self.stepper.start(time.monotonic())
+        self._sync_pacer()
 
-    # ------------------------------------------------------------------ stepping
-    def publish_state(self, frame_id: str = "") -> None:
-        ns = self.stamp_ns
-        names, pos, vel, eff = self.plant.joint_state()
-        # the state first: the controller computes its answer while the clock goes out
-        self.state_pub.publish(joint_state(ns, names, pos, vel, eff, frame_id))
-        self.waiting_since = time.monotonic()
-        if self.mode == "lockstep" and (self.clock_period_ns <= 0 or self.plant.t_ns % self.clock_period_ns == 0
-                                        or self.plant.k >= self.end_k):
-            self.clock_pub.publish(ClockMsg(clock=time_msg(ns)))
-
+    # ------------------------------------------------------------------ inputs
     def on_command(self, msg: Float64MultiArray) -> None:
         try:
             tau = np.asarray(msg.data, dtype=float)
             if tau.shape != (6,) or not np.isfinite(tau).all():
                 raise ValueError(f"expected 6 finite torques, got {list(msg.data)}")
         except (ValueError, TypeError) as exc:
-            self.bad_commands += 1
+            if self.stepper is not None:
+                self.stepper.on_bad_command()
             self.get_logger().error(f"ignoring command on {self.cmd_topic}: {exc}", throttle_duration_sec=1.0)
             return
-        if self.plant is None or self.phase != "running":
+        if self.stepper is None:
             return
-        stamp = command_stamp(msg.layout)
-        if self.mode == "lockstep" and stamp is not None and stamp != self.stamp_ns:
-            self.stale_commands += 1  # the answer to an older state: never applied to this one
-            return
-        tau = tau[self.cmd_order]  # command order (the controller's `joints`) -> model order
-        self.latest_cmd, self.latest_cmd_wall = tau, time.monotonic()
-        if self.mode == "lockstep" and self.waiting_since is not None:
-            if self.degraded:
-                self.degraded = False
-                self.degraded_timer.cancel()
-                self.event("commands_resumed", step=self.plant.k)
-            self.waiting_since = None
-            self.step(tau, "")
+        self.stepper.on_command(command_stamp(msg.layout), tau[self.cmd_order], time.monotonic())
+        self._sync_pacer()
 
-    def safe_torque(self) -> np.ndarray:
-        return np.zeros(6) if self.safe == "zero" else -self.safe_damping * self.plant.qda
-
-    def step(self, tau, frame_id: str) -> None:
-        """Lock-step: one control period under ``tau``, then the next state (or the end)."""
-        if not self.plant.advance(tau):
-            self.event("diverged", joints=list(JOINT_NAMES))
-            self.finish()
-            return
-        self.publish_state(frame_id)
-        if self.plant.k >= self.end_k:
-            self.finish()
-
-    def finish(self) -> None:
-        extra = {}
-        if self.mode == "realtime" and self.stats["period_errors_us"]:
-            e = np.abs(np.asarray(self.stats["period_errors_us"]))
-            wall = time.monotonic() - self.run_start_wall
-            extra = {"achieved_rate_hz": self.stats["ticks"] / wall if wall > 0 else 0.0,
-                     "period_error_us_p50": float(np.percentile(e, 50)),
-                     "period_error_us_p99": float(np.percentile(e, 99)),
-                     "period_error_us_max": float(e.max()), "missed_periods": self.stats["missed_periods"]}
-        wall = time.monotonic() - getattr(self, "run_start_wall", time.monotonic())
-        steps = self.plant.k if self.plant else 0
-        self.event("finished", steps=steps, safe_steps=self.safe_steps, bad_commands=self.bad_commands,
-                   stale_commands=self.stale_commands, wall_s=wall,
-                   steps_per_wall_s=steps / wall if wall > 0 else 0.0, **extra)
-        self._stop(0)
-
-    def _stop(self, code: int) -> None:
-        self.phase, self.finished, self.exit_code, self.finish_wall = "done", True, code, time.monotonic()
-        for timer in (self.ticker, self.degraded_timer):
-            if timer is not None:
-                timer.cancel()
+    def on_progress(self, msg: TimeReference) -> None:
+        if self.stepper is not None:
+            self.stepper.on_progress(stamp_ns(msg.time_ref), time.monotonic())
 
     def on_watchdog(self) -> None:
-        if self.phase == "waiting":
+        if self.stepper is None:
             if self.plant is not None and not self._missing():
-                self.phase = "running"
                 self.start()
             elif time.monotonic() - self.start_wall > self.startup_timeout:
                 self.get_logger().error(f"start-up timed out after {self.startup_timeout:g} s: reference "
                                         f"{'ok' if self.plant else 'missing'}, waiting for {self._missing()}")
-                self._stop(1)
-        elif self.phase == "running" and self.mode == "lockstep" and not self.degraded \
-                and self.waiting_since is not None and time.monotonic() - self.waiting_since > self.timeout:
-            # the controller is gone or stalled: go on with the safe torque, in real time
-            self.degraded = True
-            self.event("command_timeout", step=self.plant.k, safe_torque=self.safe, timeout_s=self.timeout)
-            if self.degraded_timer is None:
-                self.degraded_timer = self.create_timer(1.0 / self.rate, self.on_degraded, clock=self.wall)
-            else:
-                self.degraded_timer.reset()
-            self.on_degraded()
+                self.exit_code = EXIT_ERROR
+                self.finish_wall = time.monotonic()
+            return
+        self.on_pace()
 
-    def on_degraded(self) -> None:
-        """Lock-step without commands: one safe-torque step per control period of wall time."""
-        if not self.degraded or self.phase != "running" or self.waiting_since is None:
-            return
-        self.waiting_since = None
-        self.safe_steps += 1
-        self.step(self.safe_torque(), "safe_torque")
+    def on_pace(self) -> None:
+        if self.stepper is not None:
+            self.stepper.on_timer(time.monotonic())
+            self._sync_pacer()
 
-    # ------------------------------------------------------------------ real time
-    def on_tick(self) -> None:
-        if self.phase != "running":
-            return
-        if self.last_tick is None:  # polling before the epoch; the state at t = 0 goes out at the epoch
-            if time.time_ns() < self.epoch_ns:
-                return
-            self.ticker.cancel()  # re-arm in phase with the epoch (ticks just after each period)
-            self.ticker = self.create_timer(1.0 / self.rate, self.on_tick, clock=self.wall)
-            self.last_tick = self.run_start_wall = time.monotonic()
-            self.stats["ticks"] += 1
-            self.publish_state()
-            return
-        now = time.monotonic()
-        self.stats["period_errors_us"].append(((now - self.last_tick) - 1.0 / self.rate) * 1e6)
-        self.last_tick = now
-        self.stats["ticks"] += 1
-        # advance by the periods that elapsed on the wall clock (catch up after a stall); rounded to
-        # the nearest period, so a tick a little early or late is not a missed period
-        behind = int(round((time.time_ns() - self.epoch_ns) / self.plant.period_ns)) - self.plant.k
-        if behind <= 0:
-            return
-        self.stats["missed_periods"] += behind - 1
-        fresh = self.latest_cmd is not None and now - self.latest_cmd_wall <= self.timeout
-        tau = self.latest_cmd if fresh else self.safe_torque()
-        for _ in range(behind):  # every period's state is published, late ones too
-            if not fresh:
-                self.safe_steps += 1
-            if not self.plant.advance(tau):
-                self.event("diverged", joints=list(JOINT_NAMES))
-                self.finish()
-                return
-            self.publish_state("" if fresh else "safe_torque")
-            if self.plant.k >= self.end_k:
-                self.finish()
-                return
+    def _sync_pacer(self) -> None:
+        """A control-period timer while the stepper paces (real time, or lock-step on the safe torque)."""
+        want = self.stepper is not None and self.stepper.needs_pacer
+        if want and self.pacer is None:
+            self.pacer = self.create_timer(1.0 / self.rate, self.on_pace, clock=self.wall)
+        elif not want and self.pacer is not None:
+            self.destroy_timer(self.pacer)
+            self.pacer = None
+
+    @property
+    def finished(self) -> bool:
+        return self.finish_wall is not None
+
+    def close(self) -> None:
+        """On a stop signal mid-run: the ``finished`` event says so (then the node exits 0)."""
+        if self.stepper is not None and not self.stepper.finished:
+            self.stepper.abort(time.monotonic(), "stopped by a signal")
 
 
 def _done(node: PlantSimulator) -> bool:
-    """Finished, and half a second given to DDS to deliver the last state and events."""
-    return node.finished and time.monotonic() - node.finish_wall > 0.5
+    return node.finished
 
 
 def main(args=None) -> int:

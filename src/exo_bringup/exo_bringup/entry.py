@@ -1,0 +1,11 @@
+"""Console-script entry points of exo_bringup: stop handlers first, then the heavy imports.
+
+``python -m exo_bringup.entry bringup [--ros-args ...]`` runs one (see :mod:`exo_ros_common.entry`).
+"""
+
+from exo_ros_common.entry import lazy_main, run_from_command_line
+
+bringup = lazy_main("exo_bringup.bringup")
+
+if __name__ == "__main__":
+    run_from_command_line(globals())

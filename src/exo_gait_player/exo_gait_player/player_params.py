@@ -1,0 +1,21 @@
+"""The gait player node's parameters (ROS-free: the node, exo-bringup and the launch file read
+this one table). Defaults and units as in ``config/gait_player.yaml``."""
+
+from __future__ import annotations
+
+from exo_ros_common.params import NodeParameters, ParamSpec, integer, number
+
+PLAYER = NodeParameters(
+    node="gait_player", executable="exo-gait-player", package="exo_gait_player",
+    module="exo_gait_player.entry:gait_player", params_file="gait_player.yaml", specs=(
+        ParamSpec("reference_file", "", "processed reference (.json from exo-gait); empty = the embedded "
+                  "normative model"),
+        ParamSpec("speed_m_s", 1.2, "walking speed of the embedded model, m/s (sets its cycle duration)",
+                  number(lo=0.1, hi=3.0, unit="m/s")),
+        ParamSpec("cycles", 1, "number of gait cycles to play", integer(lo=1, hi=100_000)),
+        ParamSpec("rate_hz", 100.0, "desired-trajectory rate, Hz", number(lo=1.0, hi=10_000.0, unit="Hz")),
+        ParamSpec("start_time_s", 0.0, "clock time of phase 0 of the first cycle, s; on the wall clock "
+                  "(use_sim_time false) 0 means now + realtime_lead_s", number(lo=0.0, unit="s")),
+        ParamSpec("realtime_lead_s", 3.0, "wall-clock runs: seconds from start-up to phase 0, so that every "
+                  "node is connected", number(lo=0.0, hi=600.0, unit="s")),
+    ))

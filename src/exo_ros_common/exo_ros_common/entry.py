@@ -1,0 +1,43 @@
+"""Entry points of the executables that must stop cleanly on a signal at any moment.
+
+``lazy_main("pkg.module")`` is a ``main(args=None)`` that first installs the stop handlers
+(:mod:`exo_ros_common.stop`), then imports ``pkg.module`` (rclpy, numpy, the model: about a
+second of imports on a busy machine) and calls its ``main(args)``. A package's light
+``entry`` module holds one such function per executable; its console scripts point there, and
+``python -m pkg.entry NAME [args...]`` runs one (what ``exo-bringup`` and the tests start).
+Standard library only.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Callable
+
+from . import stop
+
+
+def lazy_main(module: str) -> Callable[..., int]:
+    """A ``main(args=None) -> int`` that installs the stop handlers, then runs ``module.main``."""
+
+    def main(args: list[str] | None = None) -> int:
+        stop.install()
+        if stop.requested():  # a signal held back during the interpreter's start-up
+            return 0
+        return importlib.import_module(module).main(args)
+
+    main.__doc__ = f"Run {module}.main with the stop handlers installed first."
+    return main
+
+
+def run_from_command_line(namespace: dict) -> None:
+    """``python -m pkg.entry NAME [args...]``: run the entry point NAME of that module."""
+    if len(sys.argv) < 2 or not callable(namespace.get(sys.argv[1])):
+        names = sorted(k for k, v in namespace.items() if getattr(v, "__doc__", "") and
+                       str(v.__doc__).startswith("Run "))
+        print(f"usage: python -m {namespace.get('__spec__').name} NAME [args...]; NAME one of {names}",
+              file=sys.stderr)
+        raise SystemExit(2)
+    main = namespace[sys.argv[1]]
+    del sys.argv[1]  # the executable then reads sys.argv as if started by its own name
+    raise SystemExit(main())

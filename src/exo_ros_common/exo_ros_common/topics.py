@@ -1,0 +1,34 @@
+"""Topic names and message types of the node graph, defined once (ROS-free: the bringup and the
+parameter tables import this without rclpy). QoS profiles: :mod:`exo_ros_common.interfaces`."""
+
+from __future__ import annotations
+
+REFERENCE = "/gait_reference"
+DESIRED = "/desired_joint_states"
+STATE = "/joint_states"
+CLOCK = "/clock"
+EVENTS = "/exo_sim/events"
+PROGRESS = "/recorder/progress"
+DEFAULT_CONTROLLER_NAME = "exo_controller"
+
+
+def commands_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
+    """``/<controller_name>/commands`` (the ros2_control forward-command convention)."""
+    return f"/{controller_name}/commands"
+
+
+def controller_state_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
+    return f"/{controller_name}/controller_state"
+
+
+#: The stack's topics and their types (what the recorder records by default).
+DEFAULT_TOPICS = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    STATE: "sensor_msgs/msg/JointState",
+    DESIRED: "sensor_msgs/msg/JointState",
+    REFERENCE: "std_msgs/msg/String",
+    commands_topic(): "std_msgs/msg/Float64MultiArray",
+    controller_state_topic(): "trajectory_msgs/msg/JointTrajectory",
+    EVENTS: "std_msgs/msg/String",
+    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+}

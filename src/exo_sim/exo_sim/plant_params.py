@@ -1,0 +1,85 @@
+"""The plant simulator node's parameters (ROS-free: the node, exo-bringup and the launch file
+read this one table). Defaults and units as in ``config/plant.yaml``."""
+
+from __future__ import annotations
+
+from exo_dynamics.joints import JOINT_NAMES
+from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, one_of
+
+DEFAULT_WAIT = ["/clock=2", "/joint_states=2", "/exo_controller/commands=2",
+                "/exo_controller/controller_state=1", "/desired_joint_states=1", "/exo_sim/events=1"]
+
+
+def parse_wait(entries) -> list[tuple[str, int]] | str:
+    """``topic=count`` entries as (topic, count) pairs, or the reason they are malformed."""
+    out = []
+    for e in entries:
+        topic, _, count = str(e).partition("=")
+        if not topic.startswith("/") or not (count or "1").isdigit():
+            return f"expected entries '/topic=count', got {e!r}"
+        out.append((topic, int(count or 1)))
+    return out
+
+
+def _wait_check(v):
+    parsed = parse_wait(v) if isinstance(v, (list, tuple)) else "expected a list of '/topic=count' strings"
+    return parsed if isinstance(parsed, str) else None
+
+
+def _offsets_check(v):
+    if v is None or (isinstance(v, (list, tuple)) and len(v) == 0):
+        return None
+    ok = isinstance(v, (list, tuple)) and len(v) == 6 and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) < 90 for x in v)
+    return None if ok else f"expected 6 finite offsets in clinical degrees (|x| < 90, order {list(JOINT_NAMES)}), got {v!r}"
+
+
+def _joints_check(v):
+    return None if sorted(v) == sorted(JOINT_NAMES) else \
+        f"expected the six joints {list(JOINT_NAMES)} in any order, got {list(v)}"
+
+
+PLANT = NodeParameters(
+    node="plant_simulator", executable="exo-plant", package="exo_sim", module="exo_sim.entry:plant",
+    params_file="plant.yaml", specs=(
+        ParamSpec("mode", "lockstep", "lockstep (simulated time, deterministic) | realtime (wall clock)",
+                  one_of("lockstep", "realtime")),
+        ParamSpec("subject", "M01", "the simulated subject: preset (M01 M02 P01 P02 P03) or subject YAML path"),
+        ParamSpec("exoskeleton", True, "include the exoskeleton component masses"),
+        ParamSpec("control_rate_hz", 1000.0, "torque loop rate, Hz", number(lo=1.0, hi=20000.0, unit="Hz")),
+        ParamSpec("max_plant_dt", 1e-3, "largest RK4 sub-step within a control period, s",
+                  number(lo=0.0, lo_open=True, hi=0.01, unit="s")),
+        ParamSpec("initial_offset_deg", None, "initial offsets l_hip..r_ankle, clinical deg; unset = uniform "
+                  "+/-5 deg drawn with `seed` (trial 0 of the offline runner)", _offsets_check,
+                  dynamic_typing=True),
+        ParamSpec("seed", 0, "seed of the initial offsets", integer(lo=0)),
+        ParamSpec("pelvis", "held", "held | prescribed (the reference's pelvis vertical motion)",
+                  one_of("held", "prescribed")),
+        ParamSpec("cycles", 0, "gait cycles to run; 0 = the player's", integer(lo=0)),
+        ParamSpec("command_timeout_s", 0.5, "lock-step: wall time without the answer to a state before the "
+                  "safe torque; real time: stall length announced as command_timeout, s",
+                  number(lo=0.0, lo_open=True, unit="s")),
+        ParamSpec("max_command_age_periods", 1, "real time: oldest command applied, in control periods "
+                  "(1: one period of delay; PD at the paper's gains at 1 kHz is unstable from 2)",
+                  integer(lo=0, hi=100)),
+        ParamSpec("safe_torque", "damping", "zero | damping (tau = -safe_damping qd): the torque when "
+                  "no valid command is there", one_of("zero", "damping")),
+        ParamSpec("safe_damping", 20.0, "damping of the safe torque, N m s/rad",
+                  number(lo=0.0, unit="N m s/rad")),
+        ParamSpec("controller_name", "exo_controller", "topic prefix of the commands: /<name>/commands"),
+        ParamSpec("joints", list(JOINT_NAMES), "joint order of the command array (the controller's `joints`)",
+                  _joints_check),
+        ParamSpec("wait_for_topics", DEFAULT_WAIT, "topic=count: subscriber counts to wait for before starting",
+                  _wait_check),
+        ParamSpec("startup_timeout_s", 60.0, "give up waiting for the reference and the subscribers, s",
+                  number(lo=0.0, lo_open=True, unit="s")),
+        ParamSpec("executor", "events", "events (rclpy EventsExecutor) | single", one_of("events", "single")),
+        ParamSpec("clock_period_s", 0.01, "lock-step: publish /clock when the simulated time is a multiple "
+                  "of this (0.01 = 100 Hz, the desired stream's rate; 0 = every control period), s",
+                  number(lo=0.0, unit="s")),
+        ParamSpec("record_window_steps", 200, "lock-step flow control: the most states published and not yet "
+                  "acknowledged by the recorder (fewer than the publishers' 1000-message queues); 0 = off",
+                  integer(lo=0, hi=900)),
+        ParamSpec("record_timeout_s", 10.0, "wall time to wait for a silent recorder before going on without "
+                  "flow control, s", number(lo=0.0, lo_open=True, unit="s")),
+    ))

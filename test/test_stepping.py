@@ -1,0 +1,289 @@
+"""The plant's stepping protocol (exo_sim.stepping.Stepper) driven by a fake clock: lock-step
+handshake, stale / duplicate / missing commands, the watchdog and the safe torque, the recorder's
+flow control, real-time pacing with late commands and stalls of the plant or the controller.
+No ROS, no sleeps: every test is deterministic."""
+
+import numpy as np
+import pytest
+
+from exo_control.laws import make_law
+from exo_dynamics import ExoModel
+from exo_dynamics.errors import ParameterError
+from exo_gait_player.default import default_reference
+from exo_sim.plant import SteppedPlant
+from exo_sim.simulate import SimSettings, simulate
+from exo_sim.stepping import (EXIT_DIVERGED, EXIT_OK, Mode, SafeTorque, Stepper, SteppingSettings)
+
+MODEL = ExoModel.from_subject("M01")
+REF = default_reference(1.2)
+P = 1e-3  # control period, s (1 kHz)
+OFFSETS = np.array([3.0, -2.0, 1.0, -1.5, 2.5, -3.0])
+
+
+class Sink:
+    """Records what the stepper publishes."""
+
+    def __init__(self):
+        self.states, self.clocks, self.events = [], [], []
+
+    def state(self, stamp_ns, names, position, velocity, effort, safe):
+        self.states.append((stamp_ns, np.array(position[1:7]), np.array(velocity[1:7]),
+                            np.array(effort[1:7]), safe))
+
+    def clock(self, stamp_ns):
+        self.clocks.append(stamp_ns)
+
+    def event(self, kind, t_s, **data):
+        self.events.append((kind, t_s, data))
+
+    def kinds(self):
+        return [e[0] for e in self.events]
+
+    def last(self, kind):
+        return [e[2] for e in self.events if e[0] == kind][-1]
+
+
+def make(mode=Mode.LOCKSTEP, end_k=200, flow_control=False, **settings):
+    plant = SteppedPlant(MODEL, REF, 1000.0, 1e-3, OFFSETS)
+    sink = Sink()
+    st = Stepper(plant, SteppingSettings(mode=mode, **settings), sink, end_k, epoch_ns=5_000_000_000,
+                 epoch_s=100.0, flow_control=flow_control)
+    return st, sink
+
+
+LAW = make_law("pd", MODEL)
+
+
+def answer(state, law=LAW):
+    """The controller: the law's torque for a published state (exact reference at its time)."""
+    stamp, q, qd, _, _ = state
+    t = (stamp - 5_000_000_000) * 1e-9
+    q_d, qd_d, qdd_d = REF.evaluate(t)
+    return stamp, law(q, qd, q_d, qd_d, qdd_d)
+
+
+# ---------------------------------------------------------------------------- lock-step
+def test_lockstep_applies_each_answer_to_its_state_and_matches_the_offline_loop():
+    st, sink = make(end_k=300)
+    now = 0.0
+    st.start(now)
+    while not st.finished:
+        now += 1e-4
+        st.on_command(*answer(sink.states[-1]), now)
+    assert st.exit_code == EXIT_OK and sink.kinds() == ["finished"]
+    assert len(sink.states) == 301 and not any(s[4] for s in sink.states)
+    np.testing.assert_array_equal(np.diff([s[0] for s in sink.states]), 1_000_000)
+    assert sink.clocks == [5_000_000_000 + k * 10_000_000 for k in range(31)]  # 100 Hz and the last
+    fin = sink.last("finished")
+    assert fin["steps"] == 300 and fin["safe_steps"] == 0 and fin["reason"] == "done"
+    # the same closed loop offline (sampled mode, same offsets): identical states
+    q0, qd0, _ = REF.evaluate(0.0)
+    from exo_dynamics.joints import clinical_rate_to_model
+
+    off = simulate(MODEL.leg_dynamics(), LAW, REF.evaluate, (q0 + clinical_rate_to_model(OFFSETS))[None],
+                   qd0[None], 0.3 + 1e-9, SimSettings("sampled", 1000.0, output_dt=0.001))
+    for k in (0, 1, 57, 299):
+        np.testing.assert_allclose(sink.states[k][1], off.q[0, k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sink.states[k + 1][3], off.tau[0, k], rtol=0, atol=1e-9)
+
+
+def test_stale_duplicate_and_unstamped_commands():
+    st, sink = make(end_k=10)
+    st.start(0.0)
+    stamp, tau = answer(sink.states[-1])
+    st.on_command(stamp - 1_000_000, tau, 0.001)        # an older state's answer
+    st.on_command(stamp + 1, tau, 0.001)                # a stamp between states
+    assert len(sink.states) == 1
+    st.on_command(stamp, tau, 0.002)                    # the answer
+    st.on_command(stamp, tau, 0.002)                    # again: that state is gone
+    assert len(sink.states) == 2
+    st.on_command(None, answer(sink.states[-1])[1], 0.003)  # no stamp: answers the current state
+    assert len(sink.states) == 3
+    st.abort(0.004, "signal")
+    fin = sink.last("finished")
+    # the repeated answer is an answer to a state that has gone by: stale, like the first two
+    assert (fin["stale_commands"], fin["duplicate_commands"], fin["reason"]) == (3, 0, "signal")
+
+
+def test_watchdog_safe_torque_recomputed_each_period_then_resume():
+    st, sink = make(end_k=2000, command_timeout_s=0.2, safe_damping=20.0)
+    now = 0.0
+    st.start(now)
+    for _ in range(50):                                   # 50 answered steps
+        now += 1e-4
+        st.on_command(*answer(sink.states[-1]), now)
+    for i in range(1, 100):                               # the controller goes silent
+        now += 0.01
+        st.on_timer(now)
+    assert "command_timeout" in sink.kinds()
+    safe = [s for s in sink.states if s[4]]
+    # one safe step per period of wall time after the timeout (0.99 s - 0.2 s timeout - 1e-4)
+    assert abs(len(safe) - round((now - 0.2 - 50e-4) / P)) <= 2
+    for prev, cur in zip(sink.states[50:-1], sink.states[51:]):   # -d qd at the start of each period
+        np.testing.assert_allclose(cur[3], -20.0 * prev[2], rtol=0, atol=1e-12)
+    # the controller comes back answering an older state: hand-shake again, then its answers
+    old = sink.states[-3]
+    st.on_command(*answer(old), now)
+    assert sink.kinds()[-1] == "commands_resumed"
+    n = len(sink.states)
+    st.on_timer(now + 0.05)                               # no safe steps while handshaking
+    assert len(sink.states) == n
+    st.on_command(*answer(sink.states[-1]), now + 0.05)
+    assert len(sink.states) == n + 1 and not sink.states[-1][4]
+
+
+def test_zero_safe_torque():
+    st, sink = make(end_k=100, command_timeout_s=0.1, safe_torque=SafeTorque.ZERO)
+    st.start(0.0)
+    st.on_timer(0.2)
+    st.on_timer(0.25)
+    assert all((s[3] == 0).all() for s in sink.states[1:]) and len(sink.states) > 40
+
+
+def test_flow_control_never_runs_ahead_of_the_recorder():
+    window = 20
+    st, sink = make(end_k=100, flow_control=True, record_window=window, record_timeout_s=5.0)
+    now = 0.0
+    st.start(now)
+    acked = -1
+    waits = 0
+    for _ in range(400):
+        now += 1e-3
+        n = len(sink.states)
+        st.on_command(*answer(sink.states[-1]), now)
+        k = (sink.states[-1][0] - 5_000_000_000) // 1_000_000
+        assert k - acked <= window                       # never beyond the window
+        if len(sink.states) == n:                         # the plant waits for the recorder ...
+            waits += 1
+            acked = k - 5                                 # ... which catches up, but not fully
+            st.on_progress(5_000_000_000 + acked * 1_000_000, now)
+        if len(sink.states) == 101:                      # the last state is out
+            break
+    assert not st.finished                                # held until the recorder has it
+    st.on_progress(5_000_000_000 + 100 * 1_000_000, now + 0.01)
+    assert st.finished and len(sink.states) == 101
+    fin = sink.last("finished")
+    assert fin["flow_control"] and fin["recorder_waits"] == waits >= 4
+
+
+def test_silent_recorder_is_given_up_after_its_timeout():
+    st, sink = make(end_k=100, flow_control=True, record_window=10, record_timeout_s=2.0)
+    now = 0.0
+    st.start(now)
+    for _ in range(30):
+        now += 1e-3
+        st.on_command(*answer(sink.states[-1]), now)
+    assert len(sink.states) == 10                        # states 0..9: the window
+    st.on_timer(now + 1.0)
+    assert "recorder_stalled" not in sink.kinds()
+    st.on_timer(now + 2.5)
+    assert sink.kinds() == ["recorder_stalled"] and len(sink.states) == 11  # the held answer applied
+    while not st.finished:
+        now += 1e-3
+        st.on_command(*answer(sink.states[-1]), now + 3)
+    assert len(sink.states) == 101 and st.exit_code == EXIT_OK
+
+
+def test_divergence_ends_the_run():
+    st, sink = make(end_k=500)
+    st.start(0.0)
+    for i in range(500):
+        st.on_command(sink.states[-1][0], np.full(6, 5e4), 0.001 * i)
+        if st.finished:
+            break
+    assert st.exit_code == EXIT_DIVERGED and sink.kinds()[-2:] == ["diverged", "finished"]
+
+
+# ---------------------------------------------------------------------------- real time
+def run_realtime(latency_periods, ticks, *, law=LAW, stall=None, dead=None, end_k=10_000, **settings):
+    """Ticks every period (optionally a plant stall: no tick in [a, b) s); the controller answers
+    each state ``latency_periods`` later (none while ``dead`` = (a, b) s)."""
+    st, sink = make(mode=Mode.REALTIME, end_k=end_k, **settings)
+    pending = []  # (arrival time, stamp, tau)
+    epoch = 100.0
+    st.start(epoch - 0.5)
+    seen = 0
+    for i in range(ticks + 1):
+        now = epoch + i * P + 1e-5
+        if stall and stall[0] <= now - epoch < stall[1]:
+            continue
+        for arrival, stamp, tau in [p for p in pending if p[0] <= now]:
+            st.on_command(stamp, tau, arrival)
+        pending = [p for p in pending if p[0] > now]
+        st.on_timer(now)
+        for s in sink.states[seen:]:
+            t_pub = now
+            if not (dead and dead[0] <= now - epoch < dead[1]):
+                pending.append((t_pub + latency_periods * P, *answer(s, law)))
+        seen = len(sink.states)
+        if st.finished:
+            break
+    return st, sink
+
+
+def test_realtime_answers_within_the_period_are_applied_without_delay():
+    st, sink = run_realtime(0.4, 300)
+    assert len(sink.states) == 301 and not any(s[4] for s in sink.states)
+    for prev, cur in zip(sink.states[:-1], sink.states[1:]):
+        np.testing.assert_allclose(cur[3], answer(prev)[1], atol=1e-12)   # age 0
+    st.abort(100.4, "signal")
+    fin = sink.last("finished")
+    assert fin["missed_periods"] == 0 and fin["safe_steps"] == 0 and fin["stalls"] == 0
+    assert fin["latency_ms_p50"] == pytest.approx(0.4, abs=1e-6)
+
+
+def test_realtime_one_period_late_is_a_delay_two_is_never_held():
+    st, sink = run_realtime(1.4, 200)
+    assert not any(s[4] for s in sink.states[2:])
+    for prev2, cur in zip(sink.states[:-2], sink.states[2:]):
+        np.testing.assert_allclose(cur[3], answer(prev2)[1], atol=1e-12)  # age 1
+    st, sink = run_realtime(2.4, 200)                     # PD with 2 periods of delay diverges ...
+    assert all(s[4] for s in sink.states[1:])             # ... so it is never applied
+    for prev, cur in zip(sink.states[:-1], sink.states[1:]):
+        np.testing.assert_allclose(cur[3], -20.0 * prev[2], atol=1e-12)  # safe torque, each period
+    assert np.isfinite([s[1] for s in sink.states]).all() and "diverged" not in sink.kinds()
+    st, sink = run_realtime(2.4, 200, max_command_age=2)   # allowed: the delay is applied ...
+    assert "diverged" in sink.kinds()                       # ... and PD diverges (why the default is 1)
+
+
+def test_realtime_plant_stall_is_caught_up_period_by_period_on_the_safe_torque():
+    st, sink = run_realtime(0.4, 400, stall=(0.1005, 0.1505))
+    stamps = np.array([s[0] for s in sink.states])
+    np.testing.assert_array_equal(np.diff(stamps), 1_000_000)  # every period's state, in order
+    safe = np.array([s[4] for s in sink.states])
+    assert 45 <= safe.sum() <= 52                              # the stalled periods, no held torque
+    stall = sink.last("stall")
+    assert stall["cause"] == "plant" and 45 <= stall["periods"] <= 52
+    st.abort(100.5, "signal")
+    assert sink.last("finished")["missed_periods"] >= 45
+
+
+def test_realtime_dead_controller_is_announced_and_resumes():
+    st, sink = run_realtime(0.4, 1500, dead=(0.2, 0.9), command_timeout_s=0.3)
+    kinds = sink.kinds()
+    assert kinds.index("command_timeout") < kinds.index("stall") < kinds.index("commands_resumed")
+    stall = sink.last("stall")
+    assert stall["cause"] == "controller" and 690 <= stall["periods"] <= 710
+    assert not any(s[4] for s in sink.states[-100:])   # back on commands
+
+
+def test_realtime_stale_duplicate_future_commands():
+    st, sink = make(mode=Mode.REALTIME, end_k=100)
+    st.start(99.0)
+    st.on_timer(100.0)
+    st.on_timer(100.001)
+    stamp, tau = answer(sink.states[-1])
+    st.on_command(stamp, tau, 100.0012)
+    st.on_command(stamp, tau, 100.0013)                       # duplicate
+    st.on_command(stamp - 1_000_000, tau, 100.0014)           # older than the one in hand
+    st.on_command(stamp + 5_000_000, tau, 100.0015)           # a state not published yet
+    st.abort(100.002, "signal")
+    fin = sink.last("finished")
+    assert (fin["duplicate_commands"], fin["stale_commands"]) == (1, 2)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ParameterError, match="command_timeout_s: expected a finite number of seconds > 0, got 0"):
+        SteppingSettings(command_timeout_s=0)
+    with pytest.raises(ParameterError, match="max_command_age: expected an integer >= 0, got -1"):
+        SteppingSettings(max_command_age=-1)
