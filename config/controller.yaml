@@ -22,3 +22,4 @@ exo_controller:
     # the 1 kHz loop, enough for live plots; 1 = every state (costs a DDS message per step)
     state_every_n: 10
     exoskeleton: true     # add the exoskeleton component masses
+    controller_name: exo_controller  # topic prefix: /<controller_name>/commands, /controller_state

@@ -24,12 +24,15 @@ SPEED = 1.2
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory):
     """One bringup call: PD and CT runs of one cycle, seed 3."""
-    from exo_ros_common.domain import allocate_domain
+    from exo_ros_common.domain import allocate_domain, release_domain
 
     out = tmp_path_factory.mktemp("bags")
-    code = bringup(["--controller", "pd", "ct", "--subject", "M01", "--speed", str(SPEED),
-                    "--seed", "3", "--bag-dir", str(out), "--domain-id", str(allocate_domain()),
-                    "--no-analyze", "--timeout", "120"])
+    domain = allocate_domain()
+    try:
+        code = bringup(["--controller", "pd", "ct", "--subject", "M01", "--speed", str(SPEED),
+                        "--seed", "3", "--bag-dir", str(out), "--domain-id", str(domain), "--no-analyze"])
+    finally:
+        release_domain(domain)
     assert code == 0
     found = sorted(p for p in out.iterdir() if p.is_dir())
     assert [p.name.rsplit("_", 1)[-1] for p in found] == ["ct", "pd"]

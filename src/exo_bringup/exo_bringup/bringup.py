@@ -84,7 +84,7 @@ class RunResult:
         return {n: o.code for n, o in self.nodes.items()}
 
     def describe(self) -> str:
-        order = [n for n in STOP_ORDER if n in self.nodes]
+        order = [n for stage in STOP_ORDER for n in stage if n in self.nodes]
         return ", ".join(f"{self.nodes[n].name} exit {self.nodes[n].code} ({self.nodes[n].how})" for n in order)
 
 
@@ -251,25 +251,32 @@ class Graph:
                 out[name] = p.returncode
         return out
 
-    def stop(self, name: str) -> None:
-        """SIGINT, wait up to the stop timeout, SIGKILL as the last resort (said so)."""
-        p, o = self.procs.get(name), self.outcomes.get(name)
-        if p is None or o.code is not None:
-            return
+    def stop(self, *names: str) -> None:
+        """SIGINT to these nodes together, wait up to the stop timeout, SIGKILL as the last
+        resort (said so)."""
         t0 = time.monotonic()
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout=self.stop_timeout)
-            o.code, o.how = p.returncode, f"stopped by SIGINT in {time.monotonic() - t0:.2f} s"
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-            o.code, o.how = -9, f"KILLED: no exit within {self.stop_timeout:g} s of SIGINT"
+        live = []
+        for name in names:
+            p, o = self.procs.get(name), self.outcomes.get(name)
+            if p is None or o.code is not None:
+                continue
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+            live.append(name)
+        for name in live:
+            p, o = self.procs[name], self.outcomes[name]
+            try:
+                p.wait(timeout=max(0.0, t0 + self.stop_timeout - time.monotonic()))
+                o.code, o.how = p.returncode, f"stopped by SIGINT in {time.monotonic() - t0:.2f} s"
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+                o.code, o.how = -9, f"KILLED: no exit within {self.stop_timeout:g} s of SIGINT"
 
     def stop_all(self) -> None:
-        for name in STOP_ORDER:
-            self.stop(name)
+        """In STOP_ORDER's stages: the plant, then the player and the controller, the recorder last."""
+        for stage in STOP_ORDER:
+            self.stop(*stage)
 
     def kill_all(self) -> None:
         for name, p in self.procs.items():
@@ -300,6 +307,8 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
     try:
         for table in NODES:
             graph.start(table, [str(config_path(table.params_file)), *extra, str(run_params)])
+        (log_dir / f"{controller}_pids.txt").write_text(
+            "".join(f"{n}={p.pid}\n" for n, p in graph.procs.items()))
         deadline = time.monotonic() + args.timeout
         while True:
             dead = {n: c for n, c in graph.poll().items() if n != plant}

@@ -17,7 +17,7 @@ from exo_sim.plant_params import PLANT
 
 #: Every node, in start order.
 NODES: tuple[NodeParameters, ...] = (RECORDER, CONTROLLER, PLAYER, PLANT)
-#: Stop order (node names).
-STOP_ORDER: tuple[str, ...] = (PLANT.node, PLAYER.node, CONTROLLER.node, RECORDER.node)
+#: Stop order, in stages (the nodes of a stage are stopped together).
+STOP_ORDER: tuple[tuple[str, ...], ...] = ((PLANT.node,), (PLAYER.node, CONTROLLER.node), (RECORDER.node,))
 BY_NAME = {n.node: n for n in NODES}
 __all__ = ["BY_NAME", "CONTROLLER", "NODES", "PLANT", "PLAYER", "RECORDER", "STOP_ORDER"]

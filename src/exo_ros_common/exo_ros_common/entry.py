@@ -23,8 +23,12 @@ def lazy_main(module: str) -> Callable[..., int]:
     def main(args: list[str] | None = None) -> int:
         stop.install()
         if stop.requested():  # a signal held back during the interpreter's start-up
+            stop.ignore()
             return 0
-        return importlib.import_module(module).main(args)
+        try:
+            return importlib.import_module(module).main(args)
+        finally:
+            stop.ignore()  # the interpreter's finalization must not turn a late signal fatal
 
     main.__doc__ = f"Run {module}.main with the stop handlers installed first."
     return main

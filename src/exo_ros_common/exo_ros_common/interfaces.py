@@ -88,6 +88,6 @@ def command_stamp(layout: MultiArrayLayout) -> int | None:
     return None
 
 
-#: /clock as the plant publishes it (rclpy's time source subscribes best effort, depth 1).
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: /clock as the plant publishes it: a stream like the others (rclpy's time source subscribes best
+#: effort, depth 1; the recorder must get every one, however long it was paused).
+CLOCK_QOS = STREAM_QOS

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
@@ -38,6 +39,14 @@ from .params import NodeParameters
 
 #: Longest time a stopping node waits for its publishers' messages to be acknowledged, s.
 FLUSH_TIMEOUT_S = 1.0
+#: The stack's Fast DDS profile (50 ms heartbeats: acknowledgements in tens of ms, not seconds).
+FASTDDS_PROFILE = Path(__file__).resolve().with_name("fastdds_profile.xml")
+
+
+def use_stack_dds_profile() -> None:
+    """Point Fast DDS at the stack's profile, unless the environment names one already."""
+    if not (os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")):
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
 
 
 def declare_all(node: Node, table: NodeParameters) -> dict[str, Any]:
@@ -115,6 +124,7 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, executo
         return 0
     if stop.requested():
         return 0
+    use_stack_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0

@@ -58,6 +58,20 @@ def request(signum: int = signal.SIGINT) -> None:
     _received.append(signum)
 
 
+def ignore() -> None:
+    """From now on SIGINT / SIGTERM do nothing: call once the process is on its way out.
+
+    Python's finalization puts the default disposition back for every signal with a Python
+    handler, so a second signal during the interpreter's last milliseconds would kill the
+    process (exit code -15); an ignored signal stays ignored through finalization.
+    """
+    for s in STOP_SIGNALS:
+        try:
+            signal.signal(s, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
+
+
 def block_for_child() -> None:
     """``preexec_fn`` for a child process: SIGINT / SIGTERM stay pending until it installs its
     handlers (:func:`install`), so no signal is lost or fatal during the interpreter's start-up."""

@@ -1,0 +1,106 @@
+"""Every bad exo-bringup input is one line naming the option or file, node and field, found
+before any node starts (exit code 2, no traceback, no ROS domain taken)."""
+
+import pytest
+
+from exo_bringup.bringup import main as bringup
+from exo_bringup.nodes import NODES
+
+BINARY = bytes(range(256)) * 8
+
+
+def params(tmp_path, text, name="extra.yaml"):
+    p = tmp_path / name
+    if isinstance(text, bytes):
+        p.write_bytes(text)
+    else:
+        p.write_text(text)
+    return str(p)
+
+
+CASES = [
+    # (id, args builder, expected fragments of the one line)
+    ("negative gains", lambda t: ["--params-file", params(t, "exo_controller:\n  ros__parameters:\n"
+                                                             "    kp: [-1.0, 300.0, 200.0, 400.0, 300.0, 200.0]\n")],
+     ["extra.yaml: exo_controller.kp: expected 6 finite numbers > 0 N m/rad", "got [-1.0"]),
+    ("wrong-length gains", lambda t: ["--params-file", params(t, "exo_controller:\n  ros__parameters:\n"
+                                                                 "    kd: [40.0, 30.0]\n")],
+     ["exo_controller.kd: expected 6 finite numbers > 0", "got [40.0, 30.0]"]),
+    ("integer gains", lambda t: ["--params-file", params(t, "exo_controller:\n  ros__parameters:\n"
+                                                            "    kp: [400, 300, 200, 400, 300, 200]\n")],
+     ["exo_controller.kp: expected a double array (write the numbers with a decimal point", "got integer array"]),
+    ("unknown parameter", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"
+                                                                "    control_rate: 500.0\n")],
+     ["plant_simulator.control_rate: expected one of the node's parameters", "got an unknown name"]),
+    ("unknown node", lambda t: ["--params-file", params(t, "planter:\n  ros__parameters:\n    cycles: 2\n")],
+     ["expected parameters of the nodes", "got a section 'planter'"]),
+    ("bad value", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"
+                                                        "    safe_torque: brake\n")],
+     ["plant_simulator.safe_torque: expected one of ['zero', 'damping'], got 'brake'"]),
+    ("yaml syntax", lambda t: ["--params-file", params(t, "exo_controller:\n  ros__parameters: [\n")],
+     ["extra.yaml: expected valid YAML, got a parse error"]),
+    ("not a parameter file", lambda t: ["--params-file", params(t, "just a sentence\n")],
+     ["extra.yaml: expected a mapping '<node>: ros__parameters: ...', got str"]),
+    ("binary parameter file", lambda t: ["--params-file", params(t, BINARY)],
+     ["extra.yaml: expected a readable UTF-8 parameter file"]),
+    ("missing parameter file", lambda t: ["--params-file", str(t / "nope.yaml")],
+     ["nope.yaml: expected a readable UTF-8 parameter file"]),
+    ("wildcard unknown", lambda t: ["--params-file", params(t, "/**:\n  ros__parameters:\n    warp: 9.0\n")],
+     ["/**.warp: expected a parameter of one of the nodes"]),
+    ("missing trajectory", lambda t: ["--trajectory", str(t / "ref.json")], ["--trajectory", "ref.json"]),
+    ("binary trajectory", lambda t: ["--trajectory", params(t, BINARY, "ref.json")], ["--trajectory", "ref.json"]),
+    ("unknown subject", lambda t: ["--subject", "Z99"], ["--subject Z99", "expected"]),
+    ("bag dir is a file", lambda t: ["--bag-dir", params(t, "x", "file")],
+     ["--bag-dir", "expected a directory, got an existing file"]),
+    ("control rate 0", lambda t: ["--control-rate", "0"],
+     ["command line: plant_simulator.control_rate_hz: expected a finite number >= 1", "got 0.0"]),
+    ("cycles 0", lambda t: ["--cycles", "0"], ["command line: gait_player.cycles: expected an integer >= 1", "got 0"]),
+    ("negative seed", lambda t: ["--seed", "-1"], ["plant_simulator.seed: expected an integer >= 0, got -1"]),
+    ("absurd offsets", lambda t: ["--initial-offset-deg", "100", "0", "0", "0", "0", "0"],
+     ["plant_simulator.initial_offset_deg: expected 6 finite offsets in clinical degrees (|x| < 90"]),
+    ("speed", lambda t: ["--speed", "30"], ["gait_player.speed_m_s: expected a finite number >= 0.1 and <= 3 m/s, got 30.0"]),
+    ("timeout", lambda t: ["--timeout", "0"], ["--timeout: expected seconds > 0, got 0.0"]),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_before_anything_starts(tmp_path, capsys, case):
+    _, build, fragments = case
+    args = build(tmp_path)
+    if "--bag-dir" not in args:
+        args += ["--bag-dir", str(tmp_path / "bags")]
+    code = bringup(args + ["--no-analyze"])
+    out = capsys.readouterr()
+    assert code == 2, out
+    lines = [x for x in out.err.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("exo-bringup: "), out.err
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+    assert "Traceback" not in out.err and "ROS_DOMAIN_ID" not in out.out  # nothing started
+    assert not (tmp_path / "bags").exists()
+
+
+def test_the_shipped_configuration_is_valid_and_matches_the_tables():
+    """config/<node>.yaml holds exactly the node's parameters (no typo, no missing one), valid."""
+    from exo_dynamics.config import config_path
+    from exo_ros_common.params import read_parameter_file
+
+    for table in NODES:
+        sections = read_parameter_file(config_path(table.params_file))
+        assert list(sections) == [table.node]
+        values = sections[table.node]
+        assert table.errors(values, table.params_file) == []
+        declared = set(table.names) - {"initial_offset_deg", "settings_json"}  # optional; set by exo-bringup
+        assert set(values) - {"use_sim_time"} == declared, table.node
+        for name, v in values.items():
+            if name in table.names and table[name].default is not None:
+                assert type(v) is type(table[name].default), (table.node, name)
+
+
+def test_controller_defaults_are_the_papers_table2():
+    from exo_control.controller_params import CONTROLLER, TABLE2_KD, TABLE2_KP
+    from exo_control.gains import Gains
+
+    g = Gains.default()
+    assert g.kp.tolist() == TABLE2_KP == CONTROLLER["kp"].default
+    assert g.kd.tolist() == TABLE2_KD == CONTROLLER["kd"].default

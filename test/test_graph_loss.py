@@ -1,0 +1,216 @@
+"""Lose nothing: the recorder is part of the lock-step flow control, so a recorder paused for
+seconds, a killed gait player and a machine with every core busy cost time, never data; in real
+time, where losses are possible by nature, they are counted exactly and written into the bag.
+And exo-bringup stops its nodes in order, finishing every bag, and lets the plant run its
+safe-torque phase to the end when the controller dies."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from exo_analysis.analysis import load_bag
+from exo_bag.reader import read_bag
+from exo_gait_player.default import default_reference
+
+from graph_harness import DEADLINE_S, Graph, client_node, ros_env, wait_for
+
+pytestmark = pytest.mark.ros
+
+
+def busy_loops(n=2):
+    """Every core kept busy (as ../shared/tools/under-load does), for the duration of a test."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def end_step(cycles, speed=1.2):
+    import math
+
+    return int(math.ceil(cycles * default_reference(speed).period * 1e9 / 1_000_000 - 1e-9))
+
+
+def recording(bag):
+    return [e for e in load_bag(bag).events if e["event"] == "recording"][-1]
+
+
+def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_domain):
+    """Lock-step, the four nodes started one by one with their config files (as ros2 run users
+    do), both cores busy: the recorder is paused for 3 s mid-run (SIGSTOP / SIGCONT), the gait
+    player is killed mid-run. Every state the plant published is in the bag, each once, in order;
+    every command and controller state too; the recorder reports nothing lost."""
+    from sensor_msgs.msg import TimeReference
+
+    bag = tmp_path / "bag"
+    cycles = 3
+    loops = busy_loops()
+    try:
+        with Graph(ros_domain, tmp_path) as g:
+            g.start("recorder", bag_dir=str(bag))
+            g.start("controller")
+            g.start("player", cycles=cycles)
+            g.start("plant", record_timeout_s=60.0)
+            acks = []
+            with client_node(ros_domain, "test_watch") as (node, ex):
+                from exo_ros_common.interfaces import RECORD_QOS
+
+                node.create_subscription(TimeReference, "/recorder/progress",
+                                         lambda m: acks.append(m.time_ref.sec * 10 ** 9 + m.time_ref.nanosec),
+                                         RECORD_QOS)
+
+                def spin_until(pred, what):
+                    t0 = time.monotonic()
+                    while not pred():
+                        assert time.monotonic() - t0 < DEADLINE_S, f"timed out waiting for {what}"
+                        ex.spin_once(timeout_sec=0.05)
+
+                spin_until(lambda: acks and acks[-1] >= 300_000_000, "0.3 s of states recorded")
+                g.stop("player", signal.SIGKILL)                 # the player dies mid-run
+                g.procs["recorder"].send_signal(signal.SIGSTOP)  # the recorder stalls ...
+                t_pause = time.monotonic()
+                n_acks = None
+                while time.monotonic() - t_pause < 3.0:
+                    ex.spin_once(timeout_sec=0.05)
+                    if n_acks is None and time.monotonic() - t_pause > 0.5:
+                        n_acks = len(acks)                        # (one may have been in flight)
+                assert len(acks) == n_acks                        # it was stalled
+                assert g.procs["plant"].poll() is None            # the plant waits for it
+                g.procs["recorder"].send_signal(signal.SIGCONT)  # ... for 3 s
+            assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")
+            for key in ("controller", "recorder"):
+                assert g.stop(key)[0] == 0, g.log(key)
+    finally:
+        for p in loops:
+            p.kill()
+            p.wait()
+    b = read_bag(bag)
+    assert b.summary.complete
+    n = end_step(cycles)
+    js = b["/joint_states"]
+    np.testing.assert_array_equal(js.stamp_ns, np.arange(n + 1) * 1_000_000)  # every state, once, in order
+    counts = {t: s.message_count for t, s in b.summary.topics.items()}
+    assert counts["/exo_controller/commands"] == n + 1       # every state answered, every answer kept
+    assert counts["/exo_controller/controller_state"] == n // 10 + 1
+    assert counts["/clock"] == n // 10 + 1 + (n % 10 != 0)
+    rec = recording(bag)
+    assert rec["lost_total"] == 0, rec
+    fin = [e for e in load_bag(bag).events if e["event"] == "finished"][-1]
+    assert fin["flow_control"] and fin["recorder_waits"] >= 1 and fin["recorder_wait_s"] >= 2.0
+    assert fin["safe_steps"] == 0 and fin["steps"] == n
+
+
+def test_realtime_losses_are_counted_exactly(tmp_path, ros_domain):
+    """Real time does not wait for the recorder: with the recorder paused for 2.5 s at 1 kHz the
+    publishers' 1000-message queues overflow. What is lost is counted per topic from sequence
+    numbers, exactly (states: published - recorded), and written into the bag."""
+    import yaml
+    from sensor_msgs.msg import JointState
+
+    from exo_ros_common.interfaces import RECORD_QOS
+
+    bag = tmp_path / "bag"
+    with Graph(ros_domain, tmp_path) as g:
+        g.start("recorder", bag_dir=str(bag))
+        g.start("controller")
+        g.start("player", cycles=5, use_sim_time=False, start_time_s=time.time() + 2.0)
+        g.start("plant", mode="realtime")
+        states = []
+        with client_node(ros_domain, "test_watch") as (node, ex):
+            node.create_subscription(JointState, "/joint_states", states.append, RECORD_QOS)
+            t0 = time.monotonic()
+            while len(states) < 500:                       # into the run
+                assert time.monotonic() - t0 < DEADLINE_S, "no states"
+                ex.spin_once(timeout_sec=0.05)
+        g.procs["recorder"].send_signal(signal.SIGSTOP)
+        time.sleep(2.5)  # the fault itself is a duration: a recorder stalled for 2.5 s
+        g.procs["recorder"].send_signal(signal.SIGCONT)
+        assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")
+        for key in ("player", "controller", "recorder"):
+            assert g.stop(key)[0] == 0, g.log(key)
+    b = read_bag(bag)
+    fin = [e for e in load_bag(bag).events if e["event"] == "finished"][-1]
+    published = fin["steps"] + 1
+    recorded = b.summary.topics["/joint_states"].message_count
+    rec = recording(bag)
+    assert rec["topics"]["/joint_states"]["lost"] == published - recorded > 0
+    assert rec["topics"]["/joint_states"]["received"] == recorded
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    meta = json.loads(info["custom_data"]["recording_json"])
+    assert meta["topics"]["/joint_states"]["lost"] == published - recorded
+    from mcap.reader import make_reader
+
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert json.loads(records["exo_recording"]["json"]) == meta
+
+
+def _bringup(tmp_path, domain, *args):
+    cmd = [sys.executable, "-m", "exo_bringup.entry", "bringup", "--domain-id", str(domain), "--no-analyze",
+           "--bag-dir", str(tmp_path / "bags"), *args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=ros_env(domain, tmp_path), start_new_session=True)
+
+
+def _log_dir(p) -> "Path":
+    from pathlib import Path
+
+    first = p.stdout.readline()
+    assert "logs in" in first, first
+    return Path(first.split("logs in ")[1].strip())
+
+
+def test_bringup_stops_in_order_on_sigterm_and_every_bag_is_finished(tmp_path, ros_domain):
+    p = _bringup(tmp_path, ros_domain, "--controller", "pd", "ct", "--cycles", "20")
+    try:
+        logs = _log_dir(p)
+        wait_for(lambda: (logs / "pd_plant_simulator.log").exists() and
+                 "event started" in (logs / "pd_plant_simulator.log").read_text(), "the pd run to start")
+        p.send_signal(signal.SIGTERM)
+        out, _ = p.communicate(timeout=DEADLINE_S)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 0, out
+    assert "stopped by a signal" in out and "KILLED" not in out
+    line = [x for x in out.splitlines() if "nodes stopped in order" in x][0]
+    order = [n for n in ("plant_simulator", "gait_player", "exo_controller", "recorder") if n in line]
+    assert order == ["plant_simulator", "gait_player", "exo_controller", "recorder"]
+    bags = list((tmp_path / "bags").iterdir())
+    assert len(bags) == 1                                   # the ct run never started
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader(bags) as reader:                         # finished: no recovery needed
+        assert sum(c.msgcount for c in reader.connections if c.topic == "/joint_states") > 0
+    fin = [e for e in load_bag(bags[0]).events if e["event"] == "finished"][-1]
+    assert fin["reason"] == "stopped by a signal"
+
+
+def test_controller_death_under_bringup_lets_the_plant_finish_on_safe_torque(tmp_path, ros_domain):
+    p = _bringup(tmp_path, ros_domain, "--controller", "ct", "--cycles", "2")
+    try:
+        logs = _log_dir(p)
+        plant_log = logs / "ct_plant_simulator.log"
+        wait_for(lambda: plant_log.exists() and "event started" in plant_log.read_text(), "the run to start")
+        pid = int([x for x in open(logs / "ct_pids.txt").read().split() if x.startswith("exo_controller=")][0]
+                  .split("=")[1])
+        os.kill(pid, signal.SIGKILL)
+        out, _ = p.communicate(timeout=DEADLINE_S)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 1, out
+    assert "exo_controller died" in out and "the plant goes on to the end of the run" in out
+    bag = next((tmp_path / "bags").iterdir())
+    run = load_bag(bag)
+    kinds = [e["event"] for e in run.events]
+    assert "command_timeout" in kinds
+    fin = [e for e in run.events if e["event"] == "finished"][-1]
+    assert fin["reason"] == "done" and fin["steps"] == end_step(2) and fin["safe_steps"] > 0
+    js = read_bag(bag)["/joint_states"]
+    assert js.count == end_step(2) + 1 and js.frame_id[-1] == "safe_torque"
