@@ -103,10 +103,46 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
     assert fin["safe_steps"] == 0 and fin["steps"] == n
 
 
+def test_losses_are_counted_from_sequence_numbers(tmp_path, ros_domain):
+    """A publisher with a 10-message queue sends 20,000 messages while the recorder is stopped
+    (SIGSTOP), then one more once it runs again: most are lost (the queue and the transport
+    overflow), and received + lost counts every one of them exactly. (A loss at the very end of a
+    stream, with no later message, shows in no sequence number: for the states the analysis
+    compares with the plant's own count.)"""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    bag = tmp_path / "bag"
+    with Graph(ros_domain, tmp_path) as g:
+        g.start("recorder", bag_dir=str(bag))
+        with client_node(ros_domain, "test_burst") as (node, ex):
+            pub = node.create_publisher(JointState, "/desired_joint_states", QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE))
+            t0 = time.monotonic()
+            while pub.get_subscription_count() < 1:
+                assert time.monotonic() - t0 < DEADLINE_S
+                ex.spin_once(timeout_sec=0.05)
+            msg = JointState(name=["a"] * 6, position=[0.0] * 6)
+            pub.publish(msg)
+            g.procs["recorder"].send_signal(signal.SIGSTOP)
+            for _ in range(20_000):
+                pub.publish(msg)
+            g.procs["recorder"].send_signal(signal.SIGCONT)
+            time.sleep(0.5)  # (the fault: a burst the stalled recorder cannot hold; then it runs)
+            pub.publish(msg)  # the message after the gap that reveals it
+            from rclpy.duration import Duration
+
+            pub.wait_for_all_acked(Duration(seconds=5))
+        assert g.stop("recorder")[0] == 0
+    rec = recording(bag)["topics"]["/desired_joint_states"]
+    assert rec["received"] == read_bag(bag).summary.topics["/desired_joint_states"].message_count
+    assert rec["lost"] > 0 and rec["received"] + rec["lost"] == 20_002, rec
+
+
 def test_realtime_losses_are_counted_exactly(tmp_path, ros_domain):
-    """Real time does not wait for the recorder: with the recorder paused for 2.5 s at 1 kHz the
-    publishers' 1000-message queues overflow. What is lost is counted per topic from sequence
-    numbers, exactly (states: published - recorded), and written into the bag."""
+    """Real time does not wait for the recorder: the recorder is paused for 2.5 s at 1 kHz.
+    Whatever is lost (the queues may hold it all) is counted per topic from sequence numbers,
+    exactly (states: published - recorded), and written into the bag."""
     import yaml
     from sensor_msgs.msg import JointState
 
@@ -136,7 +172,7 @@ def test_realtime_losses_are_counted_exactly(tmp_path, ros_domain):
     published = fin["steps"] + 1
     recorded = b.summary.topics["/joint_states"].message_count
     rec = recording(bag)
-    assert rec["topics"]["/joint_states"]["lost"] == published - recorded > 0
+    assert rec["topics"]["/joint_states"]["lost"] == published - recorded
     assert rec["topics"]["/joint_states"]["received"] == recorded
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     meta = json.loads(info["custom_data"]["recording_json"])
