@@ -1,34 +1,37 @@
 """From a walking recording to a smooth periodic reference: :func:`process_recording`.
 
-Steps (every setting is a keyword argument, recorded in ``GaitReference.settings``):
+:func:`process` is the sequence of named stages below; each takes and returns small dataclasses
+(every setting is a keyword argument, recorded in ``GaitReference.settings``):
 
-1. read (:func:`~exo_gait_player.readers.read_recording`); a time-normalised file (sidecar
-   ``time_is_normalized``) needs ``period_s`` to put its time in seconds;
-2. put the samples on a uniform time grid (rounding jitter is ignored, irregular samples are
-   interpolated), check the sample rate against the filter;
-3. fill NaN gaps up to ``max_gap_s`` (PCHIP), reject longer ones;
-4. zero-phase Butterworth low-pass (``cutoff_hz``, ``filter_order``, edge extension ``edge``);
-5. heel strikes: the file's right-heel-strike events when present (``events="auto"``), else
-   detected from the kinematics (:mod:`~exo_gait_player.events`); detection always runs so that
-   its agreement with the file's events is reported;
-6. cycles between consecutive right heel strikes; partial strides at the ends are listed;
-   cycles are rejected for their duration (more than ``max_duration_deviation`` from the median)
-   or their shape (robust z-score of the RMS distance to the other cycles above
-   ``shape_z_limit`` and above ``shape_min_rms_deg``; needs 3 or more cycles); the reason is
-   listed for every rejected cycle;
-7. time normalisation (``n_points`` samples, 0-100 %), ensemble mean and SD, period = mean
-   duration of the accepted cycles;
-8. the mean cycle is closed (the end-minus-start mismatch is removed by a linear ramp, and
-   reported) and fitted by a truncated Fourier series of ``n_harmonics`` harmonics;
-9. optionally the pelvis height about its mean, treated the same way.
-
-The report (:class:`ProcessingReport`) lists the cycles with reasons, the file and detected events
-and their agreement, the filter settings, the fit residual, and the peak |qdd_d| per joint next to
-the peak of the unfiltered (and of the filtered) second finite difference.
+1. :func:`time_in_seconds` -- a time-normalised file (sidecar ``time_is_normalized``) needs
+   ``period_s`` to put its time in seconds;
+2. :func:`to_uniform_grid` -- samples on a uniform time grid (rounding jitter is ignored,
+   irregular samples are interpolated), sample rate checked against the filter;
+3. :func:`fill_channel_gaps` -- NaN gaps up to ``max_gap_s`` filled (PCHIP), longer ones rejected;
+4. :func:`lowpass_channels` -- zero-phase Butterworth low-pass (``cutoff_hz``, ``filter_order``,
+   edge extension ``edge``);
+5. :func:`find_heel_strikes` -- the file's right heel strikes when present (``events="auto"``),
+   else detected from the kinematics (:mod:`~exo_gait_player.events`); detection always runs so
+   that its agreement with the file's events is reported;
+6. :func:`segment_cycles` -- cycles between consecutive right heel strikes; partial strides at
+   the ends are listed; cycles are rejected for their duration (more than
+   ``max_duration_deviation`` from the median) or their shape (robust z-score of the RMS distance
+   to the other cycles above ``shape_z_limit`` and above ``shape_min_rms_deg``; needs 3 or more
+   cycles); the reason is listed for every rejected cycle;
+7. :func:`ensemble_average` -- time-normalised cycles (``n_points`` samples, 0-100 %), ensemble
+   mean and SD, period = mean duration of the accepted cycles;
+8. :func:`fit_mean_cycle` -- the mean cycle is closed (the end-minus-start mismatch is removed by
+   a linear ramp, and reported) and fitted by a truncated Fourier series of ``n_harmonics``
+   harmonics; :func:`fit_pelvis` does the same for the pelvis height about its mean;
+9. :func:`build_report` -- the :class:`ProcessingReport`: the cycles with reasons, the file and
+   detected events and their agreement, the filter settings, the fit residual, and the peak
+   |qdd_d| per joint next to the peak of the unfiltered (and of the filtered) second finite
+   difference (:func:`peak_accelerations`).
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 
@@ -45,7 +48,13 @@ from .readers import read_recording
 from .recording import GaitRecording
 from .reference import GaitReference
 
-__all__ = ["process_recording", "process", "ProcessingReport", "DEFAULTS"]
+__all__ = [
+    "process_recording", "process", "ProcessingReport", "DEFAULTS", "CycleStatus", "EventSource",
+    "Cycle", "TimeBase", "UniformSamples", "Channels", "HeelStrikes", "Segmentation", "Ensemble",
+    "FourierFit", "PelvisFit", "time_in_seconds", "to_uniform_grid", "fill_channel_gaps",
+    "lowpass_channels", "find_heel_strikes", "segment_cycles", "ensemble_average", "fit_mean_cycle",
+    "fit_pelvis", "peak_accelerations", "build_report",
+]
 
 #: Default processing settings (the paper's filter; the rest are this project's choices).
 DEFAULTS = dict(
@@ -62,31 +71,286 @@ DEFAULTS = dict(
 ONE_CYCLE_CLOSED_DEG = 0.5
 
 
-def as_one_cycle(rec: GaitRecording) -> GaitRecording:
-    """The recording read as exactly one gait cycle, right heel strike to right heel strike.
+class CycleStatus(str, enum.Enum):
+    """What became of one stride (the JSON value is the lower-case name)."""
 
-    If the last sample does not repeat the first (within :data:`ONE_CYCLE_CLOSED_DEG`), the
-    cycle is closed by appending the first sample one sample period after the last, so the
-    period is the number of samples times the sample period. The right heel strikes are set at
-    the two ends; the file's own events are kept in the metadata.
+    ACCEPTED = "accepted"
+    REJECTED = "rejected"
+    PARTIAL = "partial"
+
+
+class EventSource(str, enum.Enum):
+    """Where the right heel strikes that cut the cycles came from."""
+
+    FILE = "file"
+    KINEMATIC = "kinematic"
+
+
+# ------------------------------------------------------------------------------------------------
+# the stage results
+# ------------------------------------------------------------------------------------------------
+
+@dataclass
+class Cycle:
+    """One stride between two right heel strikes (or a partial one at an end of the file).
+
+    Attributes
+    ----------
+    start_s, end_s : float
+        Its bounds, s.
+    status : CycleStatus
+    reason : str or None
+        Why it was rejected, or why it is partial.
+    cycle_deg : ndarray, shape (n_points, 6), or None
+        Filtered clinical angles at 0-100 % of the stride, deg (complete strides only).
+    pelvis_m : ndarray, shape (n_points,), or None
+        Filtered pelvis height at 0-100 % of the stride, m.
     """
-    t = np.asarray(rec.time_s, float)
-    if t.size < 3:
-        raise file_error(rec.path, "time_s", "at least 3 samples of one gait cycle", f"{t.size}")
-    dt = float(np.median(np.diff(t)))
-    closed = np.nanmax(np.abs(rec.angles_deg[-1] - rec.angles_deg[0])) <= ONE_CYCLE_CLOSED_DEG
-    changes = {"events_s": {"r_hs": np.array([t[0], t[-1] if closed else t[-1] + dt])},
-               "metadata": {**(rec.metadata or {}), "one_cycle": {"closed_in_file": bool(closed),
-                                                                  "file_events": {k: v.tolist() for k, v in
-                                                                                  rec.events_s.items()}}}}
-    if not closed:
-        changes["time_s"] = np.append(t, t[-1] + dt)
-        changes["angles_deg"] = np.vstack([rec.angles_deg, rec.angles_deg[:1]])
-        for key in ("pelvis_x_m", "pelvis_y_m", "pelvis_tilt_deg"):
-            x = getattr(rec, key)
-            if x is not None:
-                changes[key] = np.append(x, x[0] if key != "pelvis_x_m" else np.nan)
-    return rec.with_changes(**changes)
+
+    start_s: float
+    end_s: float
+    status: CycleStatus
+    reason: str | None = None
+    cycle_deg: np.ndarray | None = None
+    pelvis_m: np.ndarray | None = None
+
+    @property
+    def duration_s(self) -> float:
+        """end_s - start_s, s."""
+        return self.end_s - self.start_s
+
+    def to_dict(self) -> dict:
+        """The report's JSON form: start_s, end_s, duration_s, status, reason."""
+        return dict(start_s=self.start_s, end_s=self.end_s, duration_s=self.duration_s,
+                    status=self.status.value, reason=self.reason)
+
+
+@dataclass(frozen=True)
+class TimeBase:
+    """Stage 1: the recording's time in seconds.
+
+    Attributes
+    ----------
+    time_s : ndarray, shape (N,)
+        Sample times, s (scaled by ``period_s`` for a time-normalised file).
+    events_s : dict of str to ndarray
+        The file's events on the same time base, s.
+    normalized : bool
+        The file's time was a fraction of one cycle.
+    edge : str
+        The filter edge extension that applies (``"auto"`` resolved).
+    """
+
+    time_s: np.ndarray
+    events_s: dict
+    normalized: bool
+    edge: str
+
+
+@dataclass(frozen=True)
+class Channels:
+    """The signals the pipeline filters, on one time base.
+
+    Attributes
+    ----------
+    angles_deg : ndarray, shape (M, 6)
+        Clinical angles, deg, ``JOINT_NAMES`` order.
+    pelvis_y_m : ndarray, shape (M,), or None
+        Pelvis height, m.
+    pelvis_tilt_deg : ndarray, shape (M,), or None
+        Pelvis tilt, deg, + = posterior.
+    """
+
+    angles_deg: np.ndarray
+    pelvis_y_m: np.ndarray | None = None
+    pelvis_tilt_deg: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class UniformSamples:
+    """Stage 2: the channels on a uniform grid.
+
+    Attributes
+    ----------
+    grid_s : ndarray, shape (M,)
+        Uniform sample times, s.
+    fs_hz : float
+        Sample rate, Hz.
+    grid_mode : str
+        ``"uniform"`` (samples kept) or ``"resampled"`` (linearly interpolated).
+    max_jitter_s : float
+        Largest deviation of the file's times from a uniform grid, s.
+    channels : Channels
+        Still with NaN gaps.
+    """
+
+    grid_s: np.ndarray
+    fs_hz: float
+    grid_mode: str
+    max_jitter_s: float
+    channels: Channels
+
+
+@dataclass
+class HeelStrikes:
+    """Stage 5: the right heel strikes that cut the cycles, and how they compare.
+
+    Attributes
+    ----------
+    times_s : ndarray, shape (n,)
+        Right heel strikes used, sorted, within the recording, s.
+    source : EventSource
+    detail : str
+        Where exactly they came from (the file's event method, or the detector settings).
+    file_events_s : dict of str to ndarray
+        The file's events, s.
+    detected_s : dict of str to ndarray
+        Kinematically detected heel strikes ``l_hs`` / ``r_hs``, s.
+    file_events_kind : str
+        The file's event method (sidecar ``events_method``) or where they were read from.
+    agreement : dict of str to list of dict
+        Per file heel-strike side: :func:`~exo_gait_player.events.match_events` pairs
+        (detected minus file, ms).
+    detector_notes : list of str
+    segment_lengths_m : tuple of 7 float
+        Model segment lengths used by the detector, m.
+    segment_lengths_note : str
+    """
+
+    times_s: np.ndarray
+    source: EventSource
+    detail: str
+    file_events_s: dict
+    detected_s: dict
+    file_events_kind: str
+    agreement: dict
+    detector_notes: list
+    segment_lengths_m: tuple
+    segment_lengths_note: str
+
+    @property
+    def differences_ms(self) -> list:
+        """|detected - file| of every matched pair, ms."""
+        return [abs(p["difference_ms"]) for v in self.agreement.values() for p in v
+                if p["difference_ms"] is not None]
+
+    @property
+    def missed(self) -> int:
+        """File heel strikes with no detected one within 0.2 s."""
+        return sum(p["difference_ms"] is None for v in self.agreement.values() for p in v)
+
+    @property
+    def max_abs_difference_ms(self) -> float | None:
+        """Largest |detected - file|, ms, or None without file heel strikes."""
+        d = self.differences_ms
+        return max(d) if d else None
+
+    def to_dict(self, tolerance_ms: float) -> dict:
+        """The report's ``events`` entry (JSON-able)."""
+        mx = self.max_abs_difference_ms
+        return {
+            "used": self.source.value, "used_detail": self.detail,
+            "file": {k: v.tolist() for k, v in self.file_events_s.items()},
+            "detected": {k: v.tolist() for k, v in self.detected_s.items()},
+            "file_events_kind": self.file_events_kind,
+            "agreement": self.agreement,
+            "max_abs_difference_ms": mx,
+            "missed": self.missed,
+            "within_tolerance": None if mx is None else bool(mx <= tolerance_ms and self.missed == 0),
+            "detector_notes": self.detector_notes,
+            "segment_lengths_m": list(self.segment_lengths_m),
+        }
+
+
+@dataclass
+class Segmentation:
+    """Stage 6: every stride with its status.
+
+    Attributes
+    ----------
+    cycles : list of Cycle
+        All strides, partial ones included, sorted by start time.
+    accepted : list of Cycle
+        The accepted complete cycles, in time order.
+    percent : ndarray, shape (n_points,)
+        The 0-100 % grid of the time-normalised cycles.
+    shape_note : str or None
+        Why the shape test was not applied, if it was not.
+    """
+
+    cycles: list
+    accepted: list
+    percent: np.ndarray
+    shape_note: str | None = None
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    """Stage 7: the ensemble of the accepted cycles.
+
+    Attributes
+    ----------
+    percent : ndarray, shape (P,)
+        0-100 % grid.
+    stack_deg : ndarray, shape (n, P, 6)
+        The accepted cycles, clinical deg.
+    mean_deg : ndarray, shape (P, 6)
+        Ensemble mean, deg.
+    sd_deg : ndarray, shape (P, 6), or None
+        Ensemble SD (ddof 1), deg; None with a single cycle.
+    period_s : float
+        Mean duration of the accepted cycles, s.
+    """
+
+    percent: np.ndarray
+    stack_deg: np.ndarray
+    mean_deg: np.ndarray
+    sd_deg: np.ndarray | None
+    period_s: float
+
+
+@dataclass(frozen=True)
+class FourierFit:
+    """Stage 8: the closed mean cycle's Fourier series.
+
+    Attributes
+    ----------
+    coefficients_deg : ndarray, shape (6, 2H + 1)
+        Clinical degrees, layout of :mod:`~exo_gait_player.fourier`.
+    closure_gap_deg : ndarray, shape (6,)
+        End-minus-start mismatch of the mean cycle, removed by a linear ramp, deg.
+    residual_deg : ndarray, shape (P - 1, 6)
+        Closed mean minus series at the cycle's samples (last one excluded), deg.
+    """
+
+    coefficients_deg: np.ndarray
+    closure_gap_deg: np.ndarray
+    residual_deg: np.ndarray
+
+    def to_dict(self) -> dict:
+        """The report's ``fit`` entry."""
+        return {
+            "n_harmonics": (self.coefficients_deg.shape[1] - 1) // 2,
+            "closure_gap_deg": dict(zip(JOINT_NAMES, self.closure_gap_deg.tolist())),
+            "residual_rms_deg": dict(zip(JOINT_NAMES, np.sqrt(np.mean(self.residual_deg ** 2, axis=0)).tolist())),
+            "residual_max_deg": dict(zip(JOINT_NAMES, np.max(np.abs(self.residual_deg), axis=0).tolist())),
+        }
+
+
+@dataclass(frozen=True)
+class PelvisFit:
+    """Stage 8 for the pelvis height.
+
+    Attributes
+    ----------
+    coefficients_m : ndarray, shape (2H + 1,), or None
+        Fourier series of the pelvis height about its cycle mean, m (a0 = 0).
+    note : str
+        What was done, or why there is no series.
+    """
+
+    coefficients_m: np.ndarray | None
+    note: str
 
 
 @dataclass
@@ -204,6 +468,10 @@ def _check_settings(s: dict) -> dict:
     return out
 
 
+# ------------------------------------------------------------------------------------------------
+# entry points
+# ------------------------------------------------------------------------------------------------
+
 def process_recording(path, *, reader_options: dict | None = None, **options):
     """Read a recording and turn it into a :class:`GaitReference` plus a report.
 
@@ -259,23 +527,99 @@ def process(rec: GaitRecording, **options):
         Cycle duration for a time-normalised recording, s.
     event_tolerance_ms
         The agreement required between detected and file events (reported, not enforced).
+
+    Returns
+    -------
+    reference : GaitReference
+    report : ProcessingReport
     """
     S = _check_settings(options)
     if S["one_cycle"]:
         rec = as_one_cycle(rec)
         if S["edge"] == "auto":
             S["edge"] = "periodic"
-    path = rec.path
     warnings = []
+    base = time_in_seconds(rec, S, warnings)
+    samples = to_uniform_grid(rec, base.time_s, S, warnings)
+    raw = fill_channel_gaps(samples, S, rec.path, warnings)
+    filtered = lowpass_channels(raw.channels, samples.fs_hz, S, base.edge, rec.path)
+    hs = find_heel_strikes(rec, samples.grid_s, filtered, base.events_s, S)
+    seg = segment_cycles(samples.grid_s, samples.fs_hz, filtered, hs, S, rec.path, warnings)
+    ens = ensemble_average(seg)
+    fit = fit_mean_cycle(ens, S["n_harmonics"])
+    pelvis = fit_pelvis(seg, rec, filtered, S)
+    settings = _reference_settings(S, base.edge, hs, samples)
+    if S["n_harmonics"] / ens.period_s > S["cutoff_hz"]:
+        warnings.append(f"highest harmonic {S['n_harmonics'] / ens.period_s:.1f} Hz is above the filter cut-off "
+                        f"{S['cutoff_hz']:g} Hz: fewer harmonics would be as accurate and smoother")
+    ref = build_reference(rec, settings, hs, seg, ens, fit, pelvis)
+    peak = peak_accelerations(ref, samples, raw.channels.angles_deg, filtered.angles_deg, seg.accepted)
+    report = build_report(rec, ref, settings, samples, raw.gaps, hs, seg, ens, fit, pelvis, peak,
+                          base.normalized, warnings, S)
+    return ref, report
+
+
+def as_one_cycle(rec: GaitRecording) -> GaitRecording:
+    """The recording read as exactly one gait cycle, right heel strike to right heel strike.
+
+    If the last sample does not repeat the first (within :data:`ONE_CYCLE_CLOSED_DEG`), the
+    cycle is closed by appending the first sample one sample period after the last, so the
+    period is the number of samples times the sample period. The right heel strikes are set at
+    the two ends; the file's own events are kept in the metadata.
+    """
+    t = np.asarray(rec.time_s, float)
+    if t.size < 3:
+        raise file_error(rec.path, "time_s", "at least 3 samples of one gait cycle", f"{t.size}")
+    dt = float(np.median(np.diff(t)))
+    closed = np.nanmax(np.abs(rec.angles_deg[-1] - rec.angles_deg[0])) <= ONE_CYCLE_CLOSED_DEG
+    changes = {"events_s": {"r_hs": np.array([t[0], t[-1] if closed else t[-1] + dt])},
+               "metadata": {**(rec.metadata or {}), "one_cycle": {"closed_in_file": bool(closed),
+                                                                  "file_events": {k: v.tolist() for k, v in
+                                                                                  rec.events_s.items()}}}}
+    if not closed:
+        changes["time_s"] = np.append(t, t[-1] + dt)
+        changes["angles_deg"] = np.vstack([rec.angles_deg, rec.angles_deg[:1]])
+        for key in ("pelvis_x_m", "pelvis_y_m", "pelvis_tilt_deg"):
+            x = getattr(rec, key)
+            if x is not None:
+                changes[key] = np.append(x, x[0] if key != "pelvis_x_m" else np.nan)
+    return rec.with_changes(**changes)
+
+
+# ------------------------------------------------------------------------------------------------
+# stages
+# ------------------------------------------------------------------------------------------------
+
+def time_in_seconds(rec: GaitRecording, S: dict, warnings: list) -> TimeBase:
+    """Stage 1: the time base in seconds.
+
+    Parameters
+    ----------
+    rec : GaitRecording
+        ``time_s`` shape (N,), s or (``metadata["time_is_normalized"]``) a fraction of a cycle.
+    S : dict
+        Checked settings (``period_s``, ``edge``, ``events``, ``one_cycle``).
+    warnings : list of str
+        Appended to (``period_s`` given for a recording in seconds).
+
+    Returns
+    -------
+    TimeBase
+
+    Raises
+    ------
+    GaitDataError
+        Time normalised and no ``period_s``.
+    ParameterError
+        ``one_cycle`` with ``events="kinematic"``.
+    """
     meta = rec.metadata or {}
     t = rec.time_s.copy()
     events = {k: v.copy() for k, v in rec.events_s.items()}
-
-    # 1. time in seconds
     normalized = bool(meta.get("time_is_normalized", False))
     if normalized:
         if S["period_s"] is None:
-            raise file_error(path, "time_s", "time in seconds",
+            raise file_error(rec.path, "time_s", "time in seconds",
                              "time normalised to one gait cycle (sidecar time_is_normalized = true); "
                              "pass period_s (the stride time in s) to process it")
         scale = S["period_s"] / (t[-1] - t[0])
@@ -288,11 +632,37 @@ def process(rec: GaitRecording, **options):
     if S["one_cycle"] and S["events"] == "kinematic":
         raise ParameterError("events: expected 'auto' or 'file' with one_cycle (the ends are the heel "
                              "strikes), got 'kinematic'")
+    return TimeBase(t, events, normalized, edge)
 
-    # 2. uniform grid and sample rate
-    grid, fs, ginfo = uniform_grid(t, path)
-    check_filter_rate(fs, S["cutoff_hz"], path)
-    channels = {"angles": rec.angles_deg, "pelvis_y": rec.pelvis_y_m, "pelvis_tilt": rec.pelvis_tilt_deg}
+
+def to_uniform_grid(rec: GaitRecording, time_s: np.ndarray, S: dict, warnings: list) -> UniformSamples:
+    """Stage 2: the angles, pelvis height and tilt on a uniform time grid.
+
+    Times within half a sample of a uniform grid (rounding jitter) are taken as that grid;
+    irregular times are linearly interpolated onto one (with a warning).
+
+    Parameters
+    ----------
+    rec : GaitRecording
+        Angles (N, 6) deg, pelvis height (N,) m and tilt (N,) deg, or None.
+    time_s : ndarray, shape (N,)
+        The sample times in seconds (:func:`time_in_seconds`).
+    S : dict
+        Checked settings (``cutoff_hz``).
+    warnings : list of str
+
+    Returns
+    -------
+    UniformSamples
+
+    Raises
+    ------
+    GaitDataError
+        Sample rate not above twice the cut-off.
+    """
+    grid, fs, ginfo = uniform_grid(time_s, rec.path)
+    check_filter_rate(fs, S["cutoff_hz"], rec.path)
+    ch = Channels(rec.angles_deg, rec.pelvis_y_m, rec.pelvis_tilt_deg)
     if ginfo["mode"] == "resampled":
         warnings.append(f"irregular sample times (max deviation {1000 * ginfo['max_jitter_s']:.1f} ms from "
                         f"a uniform grid): resampled linearly at {fs:.4g} Hz")
@@ -302,19 +672,59 @@ def process(rec: GaitRecording, **options):
                 return None
             x = np.asarray(x, float)
             if x.ndim == 1:
-                return np.interp(grid, t, x)
-            return np.column_stack([np.interp(grid, t, x[:, j]) for j in range(x.shape[1])])
+                return np.interp(grid, time_s, x)
+            return np.column_stack([np.interp(grid, time_s, x[:, j]) for j in range(x.shape[1])])
 
-        channels = {k: rs(v) for k, v in channels.items()}
+        ch = Channels(rs(ch.angles_deg), rs(ch.pelvis_y_m), rs(ch.pelvis_tilt_deg))
+    return UniformSamples(grid, fs, ginfo["mode"], ginfo["max_jitter_s"], ch)
 
-    # 3. gaps
+
+@dataclass(frozen=True)
+class GapFilled:
+    """Stage 3: channels without NaN, and how many samples of each were filled.
+
+    Attributes
+    ----------
+    channels : Channels
+        Gap-filled (pelvis channels None when unusable, with a warning).
+    gaps : dict of str to int
+        Samples filled per joint (and ``pelvis_y`` / ``pelvis_tilt`` when present).
+    """
+
+    channels: Channels
+    gaps: dict
+
+
+def fill_channel_gaps(samples: UniformSamples, S: dict, path, warnings: list) -> GapFilled:
+    """Stage 3: fill NaN gaps up to ``max_gap_s`` (PCHIP); longer gaps reject the file.
+
+    A pelvis channel with a gap that is too long is dropped with a warning instead.
+
+    Parameters
+    ----------
+    samples : UniformSamples
+    S : dict
+        Checked settings (``max_gap_s``).
+    path : str or None
+        For messages.
+    warnings : list of str
+
+    Returns
+    -------
+    GapFilled
+
+    Raises
+    ------
+    GaitDataError
+        A joint angle gap longer than ``max_gap_s``.
+    """
+    fs, ch = samples.fs_hz, samples.channels
     gaps = {}
-    ang = np.empty((grid.size, 6))
+    ang = np.empty((samples.grid_s.size, 6))
     for j, name in enumerate(JOINT_NAMES):
-        ang[:, j], gaps[name] = fill_gaps(channels["angles"][:, j], fs, S["max_gap_s"], path, name)
+        ang[:, j], gaps[name] = fill_gaps(ch.angles_deg[:, j], fs, S["max_gap_s"], path, name)
     optional = {}
-    for key in ("pelvis_y", "pelvis_tilt"):
-        x = channels[key]
+    for key, x in (("pelvis_y", ch.pelvis_y_m), ("pelvis_tilt", ch.pelvis_tilt_deg)):
         if x is None:
             optional[key] = None
             continue
@@ -323,25 +733,77 @@ def process(rec: GaitRecording, **options):
         except GaitDataError as exc:
             optional[key] = None
             warnings.append(f"{key} not used: {exc}")
-    raw_angles = ang.copy()
+    return GapFilled(Channels(ang, optional["pelvis_y"], optional["pelvis_tilt"]), gaps)
 
-    # 4. filter
-    filt = lambda x: lowpass(x, fs, S["cutoff_hz"], S["filter_order"], edge, S["pad_s"], path)
-    ang_f = filt(ang)
-    pel_f = filt(optional["pelvis_y"]) if optional["pelvis_y"] is not None else None
-    tilt_f = filt(optional["pelvis_tilt"]) if optional["pelvis_tilt"] is not None else None
 
-    # 5. events
-    sc_subject = (meta.get("sidecar") or {}).get("subject") or {}
+def lowpass_channels(channels: Channels, fs: float, S: dict, edge: str, path) -> Channels:
+    """Stage 4: zero-phase Butterworth low-pass of every channel.
+
+    Parameters
+    ----------
+    channels : Channels
+        Gap-filled, uniformly sampled at ``fs``.
+    fs : float
+        Sample rate, Hz.
+    S : dict
+        Checked settings (``cutoff_hz``, ``filter_order``, ``pad_s``).
+    edge : str
+        Edge extension (:mod:`~exo_gait_player.filtering`).
+    path : str or None
+
+    Returns
+    -------
+    Channels
+        Filtered; same shapes and units.
+    """
+    def filt(x):
+        return None if x is None else lowpass(x, fs, S["cutoff_hz"], S["filter_order"], edge, S["pad_s"], path)
+
+    return Channels(filt(channels.angles_deg), filt(channels.pelvis_y_m), filt(channels.pelvis_tilt_deg))
+
+
+def find_heel_strikes(rec: GaitRecording, grid: np.ndarray, filtered: Channels, events: dict,
+                      S: dict) -> HeelStrikes:
+    """Stage 5: the right heel strikes that cut the cycles.
+
+    The kinematic detector always runs on both legs, so that its agreement with the file's heel
+    strikes is reported.
+
+    Parameters
+    ----------
+    rec : GaitRecording
+        For the sidecar (subject height, event method) and the file name.
+    grid : ndarray, shape (M,)
+        Uniform sample times, s.
+    filtered : Channels
+        Filtered angles (M, 6) deg and pelvis tilt (M,) deg.
+    events : dict of str to ndarray
+        The file's events on the grid's time base, s.
+    S : dict
+        Checked settings (``events``, detector settings).
+
+    Returns
+    -------
+    HeelStrikes
+
+    Raises
+    ------
+    GaitDataError
+        ``events="file"`` and fewer than 2 right heel strikes in the file.
+    """
+    path = rec.path
+    meta = rec.metadata or {}
+    sc = meta.get("sidecar") or {}
+    sc_subject = sc.get("subject") or {}
     height = S["height_m"] if S["height_m"] is not None else sc_subject.get("height_m")
     lengths, len_note = segment_lengths(S["subject"], thigh_length_m=S["thigh_length_m"],
                                         shank_length_m=S["shank_length_m"], height_m=height)
-    thigh, shank = lengths[4], lengths[5]
     detected, det_notes = {}, []
     for side in ("l", "r"):
         times, notes = detect_heel_strikes(
-            grid, ang_f, side, method=S["detector"], segment_lengths_m=lengths,
-            pelvis_tilt_deg=tilt_f if S["use_pelvis_tilt"] else None, min_stride_s=S["min_stride_s"])
+            grid, filtered.angles_deg, side, method=S["detector"], segment_lengths_m=lengths,
+            pelvis_tilt_deg=filtered.pelvis_tilt_deg if S["use_pelvis_tilt"] else None,
+            min_stride_s=S["min_stride_s"])
         detected[f"{side}_hs"] = times
         det_notes += notes
     file_hs = {k: events[k] for k in ("l_hs", "r_hs") if k in events}
@@ -350,185 +812,333 @@ def process(rec: GaitRecording, **options):
         ref_in = ref[(ref >= grid[0]) & (ref <= grid[-1])]
         pairs, _ = match_events(ref_in, detected[k], tolerance_s=0.2)
         agreement[k] = pairs
-    diffs = [abs(p["difference_ms"]) for v in agreement.values() for p in v if p["difference_ms"] is not None]
-    missed = sum(p["difference_ms"] is None for v in agreement.values() for p in v)
-    max_diff = max(diffs) if diffs else None
-    sc = meta.get("sidecar") or {}
     file_kind = sc.get("events_method") or meta.get("conventions", {}).get("events_from", "file")
 
-    use_file = S["events"] == "file" or (S["events"] == "auto" and "r_hs" in events and events["r_hs"].size >= 2)
-    if S["events"] == "file" and ("r_hs" not in events or events["r_hs"].size < 2):
+    n_file_r = 0 if "r_hs" not in events else events["r_hs"].size
+    if S["events"] == "file" and n_file_r < 2:
         raise file_error(path, "events r_hs", "at least 2 right heel strikes in the file (events='file')",
-                         f"{0 if 'r_hs' not in events else events['r_hs'].size}")
-    if use_file:
-        hs = events["r_hs"]
-        used, used_detail = "file", file_kind
+                         f"{n_file_r}")
+    if S["events"] == "file" or (S["events"] == "auto" and n_file_r >= 2):
+        hs, source, detail = events["r_hs"], EventSource.FILE, file_kind
     else:
-        hs = detected["r_hs"]
-        used = "kinematic"
-        used_detail = (f"{S['detector']} detector; segment lengths {thigh:.3f} / {shank:.3f} m ({len_note})"
-                       + ("" if "r_hs" not in events else "; file has fewer than 2 right heel strikes"))
+        hs, source = detected["r_hs"], EventSource.KINEMATIC
+        detail = (f"{S['detector']} detector; segment lengths {lengths[4]:.3f} / {lengths[5]:.3f} m ({len_note})"
+                  + ("" if "r_hs" not in events else "; file has fewer than 2 right heel strikes"))
     hs = np.sort(hs[(hs >= grid[0] - 1e-9) & (hs <= grid[-1] + 1e-9)])
+    return HeelStrikes(hs, source, detail, events, detected, file_kind, agreement, det_notes,
+                       lengths, len_note)
 
-    # 6. cycles
+
+def segment_cycles(grid: np.ndarray, fs: float, filtered: Channels, hs: HeelStrikes, S: dict,
+                   path, warnings: list) -> Segmentation:
+    """Stage 6: strides between consecutive right heel strikes, time-normalised, with outliers
+    rejected.
+
+    A complete stride is rejected if its duration deviates more than ``max_duration_deviation``
+    from the median or is below ``min_stride_s``, or (3 or more cycles) if it is a shape outlier:
+    robust z-score (median / 1.4826 MAD, 0.25 deg floor) of its RMS distance to the mean of the
+    others above ``shape_z_limit`` and that distance above ``shape_min_rms_deg``, per joint.
+
+    Parameters
+    ----------
+    grid : ndarray, shape (M,)
+        Uniform sample times, s.
+    fs : float
+        Sample rate, Hz.
+    filtered : Channels
+        Filtered angles (M, 6) deg and pelvis height (M,) m.
+    hs : HeelStrikes
+    S : dict
+        Checked settings (``n_points``, rejection rules, ``min_cycles``).
+    path : str or None
+    warnings : list of str
+
+    Returns
+    -------
+    Segmentation
+
+    Raises
+    ------
+    GaitDataError
+        Fewer than ``min_cycles`` accepted cycles (every stride listed with its status).
+    """
+    times = hs.times_s
     cycles = []
-    if hs.size and hs[0] - grid[0] > 1.5 / fs:
-        cycles.append(dict(start_s=float(grid[0]), end_s=float(hs[0]), duration_s=float(hs[0] - grid[0]),
-                           status="partial", reason="before the first right heel strike (incomplete cycle)"))
-    complete = [(float(a), float(b)) for a, b in zip(hs[:-1], hs[1:])]
+    if times.size and times[0] - grid[0] > 1.5 / fs:
+        cycles.append(Cycle(float(grid[0]), float(times[0]), CycleStatus.PARTIAL,
+                            "before the first right heel strike (incomplete cycle)"))
     tail = None
-    if hs.size and grid[-1] - hs[-1] > 1.5 / fs:
-        tail = dict(start_s=float(hs[-1]), end_s=float(grid[-1]), duration_s=float(grid[-1] - hs[-1]),
-                    status="partial", reason="after the last right heel strike (incomplete cycle)")
-    durations = np.array([b - a for a, b in complete])
-    entries = [dict(start_s=a, end_s=b, duration_s=b - a, status="accepted", reason=None) for a, b in complete]
-    if durations.size:
-        med = float(np.median(durations))
-        for e in entries:
-            dev = (e["duration_s"] - med) / med
-            if abs(dev) > S["max_duration_deviation"]:
-                e["status"] = "rejected"
-                e["reason"] = (f"duration {e['duration_s']:.3f} s deviates {100 * dev:+.0f}% from the median "
-                               f"{med:.3f} s (limit {100 * S['max_duration_deviation']:.0f}%)")
-            elif e["duration_s"] < S["min_stride_s"]:
-                e["status"] = "rejected"
-                e["reason"] = f"duration {e['duration_s']:.3f} s below min_stride_s {S['min_stride_s']:g} s"
-    splines = CubicSpline(grid, ang_f, axis=0)
-    pel_spline = CubicSpline(grid, pel_f) if pel_f is not None else None
+    if times.size and grid[-1] - times[-1] > 1.5 / fs:
+        tail = Cycle(float(times[-1]), float(grid[-1]), CycleStatus.PARTIAL,
+                     "after the last right heel strike (incomplete cycle)")
+    entries = [Cycle(float(a), float(b), CycleStatus.ACCEPTED) for a, b in zip(times[:-1], times[1:])]
+    _reject_by_duration(entries, S)
     pct = np.linspace(0.0, 100.0, S["n_points"])
+    splines = CubicSpline(grid, filtered.angles_deg, axis=0)
+    pel_spline = CubicSpline(grid, filtered.pelvis_y_m) if filtered.pelvis_y_m is not None else None
     for e in entries:
-        tt = e["start_s"] + pct / 100.0 * e["duration_s"]
-        e["_cycle"] = splines(tt)
-        e["_pelvis"] = pel_spline(tt) if pel_spline is not None else None
-    ok = [e for e in entries if e["status"] == "accepted"]
+        tt = e.start_s + pct / 100.0 * e.duration_s
+        e.cycle_deg = splines(tt)
+        e.pelvis_m = pel_spline(tt) if pel_spline is not None else None
+    ok = [e for e in entries if e.status is CycleStatus.ACCEPTED]
     shape_note = None
     if len(ok) >= 3:
-        stack = np.array([e["_cycle"] for e in ok])
-        dist = np.empty((len(ok), 6))
-        for i in range(len(ok)):
-            others = np.delete(stack, i, axis=0).mean(axis=0)
-            dist[i] = np.sqrt(np.mean((stack[i] - others) ** 2, axis=0))
-        med = np.median(dist, axis=0)
-        mad = 1.4826 * np.median(np.abs(dist - med), axis=0)
-        z = (dist - med) / np.maximum(mad, 0.25)  # 0.25 deg floor: no division by ~0
-        for i, e in enumerate(ok):
-            bad = np.flatnonzero((z[i] > S["shape_z_limit"]) & (dist[i] > S["shape_min_rms_deg"]))
-            if bad.size:
-                e["status"] = "rejected"
-                e["reason"] = "shape outlier: " + ", ".join(
-                    f"{JOINT_NAMES[j]} RMS {dist[i, j]:.1f} deg from the other cycles (z {z[i, j]:.1f} > "
-                    f"{S['shape_z_limit']:g})" for j in bad)
-        ok = [e for e in ok if e["status"] == "accepted"]
+        _reject_by_shape(ok, S)
+        ok = [e for e in ok if e.status is CycleStatus.ACCEPTED]
     else:
         shape_note = f"shape test not applied: {len(ok)} cycle(s) (needs 3)"
         warnings.append(shape_note)
-    for e in entries:
-        cycles.append({k: v for k, v in e.items() if not k.startswith("_")})
+    cycles += entries
     if tail:
         cycles.append(tail)
-    cycles.sort(key=lambda c: c["start_s"])
+    cycles.sort(key=lambda c: c.start_s)
     if len(ok) < S["min_cycles"]:
-        listed = "; ".join(f"{c['start_s']:.3f}-{c['end_s']:.3f} s {c['status']}"
-                           + (f" ({c['reason']})" if c["reason"] else "") for c in cycles) or "none"
+        listed = "; ".join(f"{c.start_s:.3f}-{c.end_s:.3f} s {c.status.value}"
+                           + (f" ({c.reason})" if c.reason else "") for c in cycles) or "none"
         raise file_error(path, "cycles", f"at least {S['min_cycles']} complete accepted cycle(s) "
-                         f"between right heel strikes ({used} events)",
-                         f"{len(ok)} (right heel strikes {_fmt_times(hs)}; cycles: {listed})")
+                         f"between right heel strikes ({hs.source.value} events)",
+                         f"{len(ok)} (right heel strikes {_fmt_times(times)}; cycles: {listed})")
+    return Segmentation(cycles, ok, pct, shape_note)
 
-    # 7. ensemble
-    stack = np.array([e["_cycle"] for e in ok])
-    mean = stack.mean(axis=0)
+
+def _reject_by_duration(entries: list, S: dict) -> None:
+    if not entries:
+        return
+    med = float(np.median(np.array([e.duration_s for e in entries])))
+    for e in entries:
+        dev = (e.duration_s - med) / med
+        if abs(dev) > S["max_duration_deviation"]:
+            e.status = CycleStatus.REJECTED
+            e.reason = (f"duration {e.duration_s:.3f} s deviates {100 * dev:+.0f}% from the median "
+                        f"{med:.3f} s (limit {100 * S['max_duration_deviation']:.0f}%)")
+        elif e.duration_s < S["min_stride_s"]:
+            e.status = CycleStatus.REJECTED
+            e.reason = f"duration {e.duration_s:.3f} s below min_stride_s {S['min_stride_s']:g} s"
+
+
+def _reject_by_shape(ok: list, S: dict) -> None:
+    stack = np.array([e.cycle_deg for e in ok])
+    dist = np.empty((len(ok), 6))
+    for i in range(len(ok)):
+        others = np.delete(stack, i, axis=0).mean(axis=0)
+        dist[i] = np.sqrt(np.mean((stack[i] - others) ** 2, axis=0))
+    med = np.median(dist, axis=0)
+    mad = 1.4826 * np.median(np.abs(dist - med), axis=0)
+    z = (dist - med) / np.maximum(mad, 0.25)  # 0.25 deg floor: no division by ~0
+    for i, e in enumerate(ok):
+        bad = np.flatnonzero((z[i] > S["shape_z_limit"]) & (dist[i] > S["shape_min_rms_deg"]))
+        if bad.size:
+            e.status = CycleStatus.REJECTED
+            e.reason = "shape outlier: " + ", ".join(
+                f"{JOINT_NAMES[j]} RMS {dist[i, j]:.1f} deg from the other cycles (z {z[i, j]:.1f} > "
+                f"{S['shape_z_limit']:g})" for j in bad)
+
+
+def ensemble_average(seg: Segmentation) -> Ensemble:
+    """Stage 7: ensemble mean and SD of the accepted cycles.
+
+    Parameters
+    ----------
+    seg : Segmentation
+        At least one accepted cycle.
+
+    Returns
+    -------
+    Ensemble
+        Mean and SD (n, P, 6 -> P, 6) in clinical deg; period = mean accepted duration, s.
+    """
+    ok = seg.accepted
+    stack = np.array([e.cycle_deg for e in ok])
     sd = stack.std(axis=0, ddof=1) if len(ok) >= 2 else None
-    period = float(np.mean([e["duration_s"] for e in ok]))
+    period = float(np.mean([e.duration_s for e in ok]))
+    return Ensemble(seg.percent, stack, stack.mean(axis=0), sd, period)
 
-    # 8. close and fit
+
+def _closing_ramp(percent: np.ndarray) -> np.ndarray:
+    """(P,) ramp from -1/2 to +1/2 over the cycle: ``x - gap * ramp`` has equal ends."""
+    return percent / 100.0 - 0.5
+
+
+def fit_mean_cycle(ens: Ensemble, n_harmonics: int) -> FourierFit:
+    """Stage 8: close the mean cycle (linear ramp) and fit a truncated Fourier series.
+
+    Parameters
+    ----------
+    ens : Ensemble
+        Mean (P, 6) deg on the 0-100 % grid (both ends included).
+    n_harmonics : int
+
+    Returns
+    -------
+    FourierFit
+        Coefficients (6, 2H + 1) in clinical deg, fitted on the first P - 1 samples.
+    """
+    pct, mean = ens.percent, ens.mean_deg
     gap = mean[-1] - mean[0]
-    closed = mean - gap[None, :] * (pct[:, None] / 100.0 - 0.5)
+    closed = mean - gap[None, :] * _closing_ramp(pct)[:, None]
     phase = pct[:-1] / 100.0
-    coef_deg = fit_series(phase, closed[:-1], S["n_harmonics"])
+    coef_deg = fit_series(phase, closed[:-1], n_harmonics)
     residual = closed[:-1] - _series_deg(coef_deg, phase)
-    ref_settings = {k: v for k, v in S.items()}
-    if S["subject"] is not None:
-        ref_settings["subject"] = getattr(S["subject"], "name", str(S["subject"]))
-    ref_settings.update(edge_applied=edge, filter_passes=2, filter_design="scipy.signal.butter(output='sos') + sosfiltfilt",
-                        segment_lengths_m=list(lengths), segment_lengths_note=len_note,
-                        events_used=used, closure="linear ramp removing the end-minus-start gap",
-                        sample_rate_hz=fs, grid_mode=ginfo["mode"])
-    if S["n_harmonics"] / period > S["cutoff_hz"]:
-        warnings.append(f"highest harmonic {S['n_harmonics'] / period:.1f} Hz is above the filter cut-off "
-                        f"{S['cutoff_hz']:g} Hz: fewer harmonics would be as accurate and smoother")
+    return FourierFit(coef_deg, gap, residual)
 
-    # 9. pelvis
-    pel_coef = None
-    pel_note = "no pelvis vertical position in the recording"
+
+def fit_pelvis(seg: Segmentation, rec: GaitRecording, filtered: Channels, S: dict) -> PelvisFit:
+    """Stage 8 for the pelvis height: mean over the accepted cycles about its mean, closed and
+    fitted like the angles.
+
+    Parameters
+    ----------
+    seg : Segmentation
+        Accepted cycles with ``pelvis_m`` (n_points,) m.
+    rec : GaitRecording
+        To tell "no pelvis data" from "pelvis data not usable".
+    filtered : Channels
+    S : dict
+        Checked settings (``include_pelvis``, ``n_harmonics``).
+
+    Returns
+    -------
+    PelvisFit
+    """
     if not S["include_pelvis"]:
-        pel_note = "include_pelvis = False"
-    elif pel_f is not None:
-        pm = np.array([e["_pelvis"] for e in ok]).mean(axis=0)
-        pm = pm - pm.mean()
-        pgap = pm[-1] - pm[0]
-        pclosed = pm - pgap * (pct / 100.0 - 0.5)
-        pel_coef = fit_series(phase, pclosed[:-1] - pclosed[:-1].mean(), S["n_harmonics"])
-        pel_coef[0] = 0.0
-        pel_note = (f"range {1000 * np.ptp(pm):.1f} mm over the mean cycle, closure gap {1000 * pgap:+.1f} mm")
-    elif rec.pelvis_y_m is not None:
-        pel_note = "pelvis vertical position present but not usable (see warnings)"
+        return PelvisFit(None, "include_pelvis = False")
+    if filtered.pelvis_y_m is None:
+        note = ("pelvis vertical position present but not usable (see warnings)" if rec.pelvis_y_m is not None
+                else "no pelvis vertical position in the recording")
+        return PelvisFit(None, note)
+    pct = seg.percent
+    pm = np.array([e.pelvis_m for e in seg.accepted]).mean(axis=0)
+    pm = pm - pm.mean()
+    pgap = pm[-1] - pm[0]
+    pclosed = pm - pgap * _closing_ramp(pct)
+    coef = fit_series(pct[:-1] / 100.0, pclosed[:-1] - pclosed[:-1].mean(), S["n_harmonics"])
+    coef[0] = 0.0
+    return PelvisFit(coef, f"range {1000 * np.ptp(pm):.1f} mm over the mean cycle, closure gap {1000 * pgap:+.1f} mm")
 
-    source = meta.get("source") or (str(path) if path else "<memory>")
+
+def _reference_settings(S: dict, edge: str, hs: HeelStrikes, samples: UniformSamples) -> dict:
+    out = {k: v for k, v in S.items()}
+    if S["subject"] is not None:
+        out["subject"] = getattr(S["subject"], "name", str(S["subject"]))
+    out.update(edge_applied=edge, filter_passes=2, filter_design="scipy.signal.butter(output='sos') + sosfiltfilt",
+               segment_lengths_m=list(hs.segment_lengths_m), segment_lengths_note=hs.segment_lengths_note,
+               events_used=hs.source.value, closure="linear ramp removing the end-minus-start gap",
+               sample_rate_hz=samples.fs_hz, grid_mode=samples.grid_mode)
+    return out
+
+
+def build_reference(rec: GaitRecording, settings: dict, hs: HeelStrikes, seg: Segmentation,
+                    ens: Ensemble, fit: FourierFit, pelvis: PelvisFit) -> GaitReference:
+    """The :class:`GaitReference` of the fitted cycle, with its provenance in ``metadata``.
+
+    Parameters
+    ----------
+    rec : GaitRecording
+    settings : dict
+        Every processing setting (JSON-able).
+    hs, seg, ens, fit, pelvis
+        The stage results.
+
+    Returns
+    -------
+    GaitReference
+        Coefficients in model rad, period ``ens.period_s``.
+    """
+    meta = rec.metadata or {}
+    sc = meta.get("sidecar") or {}
+    source = _source(rec)
     md = {
-        "reader": meta.get("reader"), "file": path, "conventions": meta.get("conventions", {}),
-        "cycles": cycles, "events_used": used,
-        "event_agreement_ms": {k: [p["difference_ms"] for p in v] for k, v in agreement.items()},
+        "reader": meta.get("reader"), "file": rec.path, "conventions": meta.get("conventions", {}),
+        "cycles": [c.to_dict() for c in seg.cycles], "events_used": hs.source.value,
+        "event_agreement_ms": {k: [p["difference_ms"] for p in v] for k, v in hs.agreement.items()},
         "citation": sc.get("citation"), "license": sc.get("license"),
         "walking_speed_m_s": sc.get("walking_speed_m_s"),
     }
-    coef_model = GaitReference.from_clinical_coefficients(coef_deg, period, source=source).coefficients
-    ref = GaitReference(coef_model, period, source=source, settings=ref_settings, cycle_percent=pct,
-                        mean_cycle_deg=mean, sd_cycle_deg=sd, n_cycles=len(ok),
-                        pelvis_y_coefficients=pel_coef, metadata=md)
+    coef_model = GaitReference.from_clinical_coefficients(fit.coefficients_deg, ens.period_s,
+                                                          source=source).coefficients
+    return GaitReference(coef_model, ens.period_s, source=source, settings=settings,
+                         cycle_percent=ens.percent, mean_cycle_deg=ens.mean_deg, sd_cycle_deg=ens.sd_deg,
+                         n_cycles=len(seg.accepted), pelvis_y_coefficients=pelvis.coefficients_m, metadata=md)
 
-    # peak accelerations: reference vs finite differences over the accepted cycles
-    tt = np.linspace(0.0, period, 2000, endpoint=False)
+
+def _source(rec: GaitRecording) -> str:
+    return (rec.metadata or {}).get("source") or (str(rec.path) if rec.path else "<memory>")
+
+
+def peak_accelerations(ref: GaitReference, samples: UniformSamples, raw_deg: np.ndarray,
+                       filtered_deg: np.ndarray, accepted: list) -> dict:
+    """Peak |qdd| per joint: the reference next to second finite differences of the data.
+
+    Parameters
+    ----------
+    ref : GaitReference
+        Evaluated at 2000 points over one period.
+    samples : UniformSamples
+        The grid (M,) s and its rate, Hz.
+    raw_deg, filtered_deg : ndarray, shape (M, 6)
+        Gap-filled unfiltered and filtered angles, deg.
+    accepted : list of Cycle
+        The finite differences are taken over these cycles only.
+
+    Returns
+    -------
+    dict
+        ``reference_rad_s2``, ``reference_deg_s2``, ``raw_fd_deg_s2``, ``filtered_fd_deg_s2``
+        (per joint name), and a ``note``.
+    """
+    grid, fs = samples.grid_s, samples.fs_hz
+    tt = np.linspace(0.0, ref.period, 2000, endpoint=False)
     _, _, qdd_deg = ref.evaluate_clinical_deg(tt)
     _, _, qdd_rad = ref.evaluate(tt)
     mask = np.zeros(grid.size, bool)
-    for e in ok:
-        mask |= (grid >= e["start_s"]) & (grid <= e["end_s"])
-    fd_raw = _second_difference(raw_angles, fs)
-    fd_f = _second_difference(ang_f, fs)
-    peak = {
+    for e in accepted:
+        mask |= (grid >= e.start_s) & (grid <= e.end_s)
+    fd_raw = _second_difference(raw_deg, fs)
+    fd_f = _second_difference(filtered_deg, fs)
+    return {
         "reference_rad_s2": dict(zip(JOINT_NAMES, np.max(np.abs(qdd_rad), axis=0).tolist())),
         "reference_deg_s2": dict(zip(JOINT_NAMES, np.max(np.abs(qdd_deg), axis=0).tolist())),
         "raw_fd_deg_s2": dict(zip(JOINT_NAMES, np.max(np.abs(fd_raw[mask]), axis=0).tolist())),
         "filtered_fd_deg_s2": dict(zip(JOINT_NAMES, np.max(np.abs(fd_f[mask]), axis=0).tolist())),
         "note": "finite differences: central second difference at the sample rate over the accepted cycles",
     }
-    fit = {
-        "n_harmonics": S["n_harmonics"],
-        "closure_gap_deg": dict(zip(JOINT_NAMES, gap.tolist())),
-        "residual_rms_deg": dict(zip(JOINT_NAMES, np.sqrt(np.mean(residual ** 2, axis=0)).tolist())),
-        "residual_max_deg": dict(zip(JOINT_NAMES, np.max(np.abs(residual), axis=0).tolist())),
-    }
-    ev = {
-        "used": used, "used_detail": used_detail,
-        "file": {k: v.tolist() for k, v in events.items()},
-        "detected": {k: v.tolist() for k, v in detected.items()},
-        "file_events_kind": file_kind,
-        "agreement": agreement,
-        "max_abs_difference_ms": max_diff,
-        "missed": missed,
-        "within_tolerance": None if max_diff is None else bool(max_diff <= S["event_tolerance_ms"] and missed == 0),
-        "detector_notes": det_notes,
-        "segment_lengths_m": list(lengths),
-    }
-    report = ProcessingReport(
-        source=source, file=path, settings=ref_settings,
-        sampling={"sample_rate_hz": fs, "n_samples": int(grid.size), "duration_s": float(grid[-1] - grid[0]),
-                  "grid_mode": ginfo["mode"], "max_jitter_s": ginfo["max_jitter_s"],
+
+
+def build_report(rec: GaitRecording, ref: GaitReference, settings: dict, samples: UniformSamples,
+                 gaps: dict, hs: HeelStrikes, seg: Segmentation, ens: Ensemble, fit: FourierFit,
+                 pelvis: PelvisFit, peak: dict, normalized: bool, warnings: list, S: dict) -> ProcessingReport:
+    """Stage 9: the :class:`ProcessingReport` from the stage results.
+
+    Parameters
+    ----------
+    rec, ref, settings
+        The recording, the reference built and its settings.
+    samples, gaps, hs, seg, ens, fit, pelvis, peak
+        The stage results (``gaps``: samples filled per channel; ``peak``:
+        :func:`peak_accelerations`).
+    normalized : bool
+        The input's time was normalised to one cycle.
+    warnings : list of str
+    S : dict
+        Checked settings (``event_tolerance_ms``).
+
+    Returns
+    -------
+    ProcessingReport
+    """
+    meta = rec.metadata or {}
+    return ProcessingReport(
+        source=_source(rec), file=rec.path, settings=settings,
+        sampling={"sample_rate_hz": samples.fs_hz, "n_samples": int(samples.grid_s.size),
+                  "duration_s": float(samples.grid_s[-1] - samples.grid_s[0]),
+                  "grid_mode": samples.grid_mode, "max_jitter_s": samples.max_jitter_s,
                   "time_normalized_input": normalized},
-        gaps_filled=gaps, events=ev, cycles=cycles, n_accepted=len(ok), period_s=period, fit=fit,
-        peak_qdd=peak, pelvis={"included": pel_coef is not None, "note": pel_note},
-        conventions=meta.get("conventions", {}), warnings=warnings + det_notes, cycles_deg=stack)
-    return ref, report
+        gaps_filled=gaps, events=hs.to_dict(S["event_tolerance_ms"]),
+        cycles=[c.to_dict() for c in seg.cycles], n_accepted=len(seg.accepted), period_s=ens.period_s,
+        fit=fit.to_dict(), peak_qdd=peak,
+        pelvis={"included": pelvis.coefficients_m is not None, "note": pelvis.note},
+        conventions=meta.get("conventions", {}), warnings=warnings + hs.detector_notes,
+        cycles_deg=ens.stack_deg)
 
 
 def _series_deg(coef, phase):
