@@ -50,6 +50,7 @@ seconds). Pelvis position, when the markers exist, is the mean of ``LASI, RASI, 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import re
@@ -60,12 +61,13 @@ import numpy as np
 
 from exo_dynamics.joints import JOINT_NAMES
 
-from .errors import file_error
+from .errors import file_error, read_text
 from .recording import EVENT_KEYS, GaitRecording
 
 __all__ = [
     "ColumnSpec", "read_recording", "read_csv", "read_mot", "read_c3d", "write_csv",
-    "check_time", "check_angle_units", "OPENSIM_COORDINATES", "PIG_ANGLE_LABELS",
+    "check_time", "check_angle_units", "read_storage", "check_c3d_layout", "open_c3d", "NO_MOTION_DEG", "OPENSIM_COORDINATES",
+    "PIG_ANGLE_LABELS",
 ]
 
 #: OpenSim coordinate names of the six joints, in JOINT_NAMES order.
@@ -158,12 +160,31 @@ def check_time(time_s, path, field_name: str = "time_s") -> np.ndarray:
     return t
 
 
+#: Below this largest range of motion (deg, over every joint and the whole file) a recording is
+#: rejected as "joints without motion".
+NO_MOTION_DEG = 1.0
+
+
 def check_angle_units(angles_deg, path, declared_unit: str) -> None:
     """Reject angles whose range of motion is implausible for walking in the declared unit.
 
-    Walking knees move through tens of degrees. Angles declared in degrees whose largest range of
-    motion over all six joints is below 10 with every value within +/- (pi + 0.2) are radians;
-    any joint moving through more than 180 degrees is not walking data in the declared unit.
+    Walking knees move through tens of degrees. In order:
+
+    - angles declared in degrees whose largest range of motion over all six joints is between
+      0.5 and 10 with every value within +/- (pi + 0.2) are radians (a walking knee moves at
+      least 0.5 rad);
+    - a largest range of motion below :data:`NO_MOTION_DEG` (1 deg) is a recording without
+      motion ("joints without motion");
+    - any joint moving through more than 180 degrees is not walking data in the declared unit.
+
+    Parameters
+    ----------
+    angles_deg : ndarray, shape (N, 6)
+        The file's angles converted to degrees by the declared unit.
+    path : str or Path
+        For messages.
+    declared_unit : {"deg", "rad"}
+        What the file (or the user) declared.
 
     Raises
     ------
@@ -179,11 +200,16 @@ def check_angle_units(angles_deg, path, declared_unit: str) -> None:
         rom = np.nanmax(a, axis=0) - np.nanmin(a, axis=0)
         maxabs = float(np.nanmax(np.abs(a)))
     largest = float(np.nanmax(rom))
-    if declared_unit == "deg" and largest < 10.0 and maxabs <= math.pi + 0.2:
+    if declared_unit == "deg" and 0.5 <= largest < 10.0 and maxabs <= math.pi + 0.2:
         raise file_error(path, "angles (declared degrees)",
                          "a walking range of motion of tens of degrees (the knee moves 40-75 deg)",
                          f"largest range of motion {largest:.3g} over all joints and every |value| "
                          f"<= {maxabs:.3g}: these look like radians; declare angle_unit='rad'")
+    if largest < NO_MOTION_DEG:
+        raise file_error(path, "angles", f"joints that move (a largest range of motion of at least "
+                         f"{NO_MOTION_DEG:g} deg; walking knees move 40-75 deg)",
+                         f"joints without motion (largest range of motion {largest:.3g} deg, "
+                         f"{JOINT_NAMES[int(np.nanargmax(rom))]})")
     if largest > 180.0:
         j = int(np.nanargmax(rom))
         hint = " (declared radians: are these degrees?)" if declared_unit == "rad" else ""
@@ -195,16 +221,30 @@ def check_angle_units(angles_deg, path, declared_unit: str) -> None:
 # CSV
 # --------------------------------------------------------------------------------------------
 
-def _read_table(path: Path):
+def _csv_form(spec: "ColumnSpec") -> str:
+    return (f"a UTF-8 CSV with a header row ({', '.join((spec.time, *spec.joints))}, ...) "
+            f"and one row of numbers per sample")
+
+
+def _show_header(header, limit: int = 10) -> str:
+    shown = [h[:40] for h in header[:limit]]
+    return repr(shown) + (f" ... ({len(header)} columns)" if len(header) > limit else "")
+
+
+def _read_table(path: Path, form: str, required=()):
+    text = read_text(path, form)
     try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as exc:
-        raise file_error(path, "file", "a readable CSV file", f"{type(exc).__name__}: {exc}") from None
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise file_error(path, "file", form, f"text that is not CSV ({exc})") from None
     rows = [r for r in rows if r and any(c.strip() for c in r)]
     if len(rows) < 2:
         raise file_error(path, "rows", "a header row and at least one data row", f"{len(rows)} row(s)")
     header = [h.strip() for h in rows[0]]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise file_error(path, "columns", f"columns {list(required)}",
+                         f"missing {missing} (header: {_show_header(header)})")
     data = np.full((len(rows) - 1, len(header)), np.nan)
     for i, row in enumerate(rows[1:]):
         if len(row) != len(header):
@@ -217,8 +257,8 @@ def _read_table(path: Path):
             try:
                 data[i, j] = float(c)
             except ValueError:
-                raise file_error(path, f"row {i + 2}, column {header[j]!r}", "a number",
-                                 repr(cell)) from None
+                raise file_error(path, f"row {i + 2}, column {header[j][:40]!r}", "a number",
+                                 repr(cell[:40])) from None
     return header, data
 
 
@@ -230,9 +270,10 @@ def _load_sidecar(path: Path, sidecar) -> dict:
         if sidecar is True:
             return {}
         raise file_error(sc, "file", "an existing JSON sidecar", "no such file")
+    text = read_text(sc, "a UTF-8 JSON sidecar")
     try:
-        obj = json.loads(sc.read_text())
-    except (OSError, ValueError) as exc:
+        obj = json.loads(text)
+    except ValueError as exc:
         raise file_error(sc, "file", "valid JSON", f"{type(exc).__name__}: {exc}") from None
     if not isinstance(obj, dict):
         raise file_error(sc, "top level", "a JSON object", type(obj).__name__)
@@ -282,12 +323,8 @@ def read_csv(path, *, columns: ColumnSpec | None = None, sidecar=True) -> GaitRe
     """
     path = Path(path)
     spec = (columns or ColumnSpec()).validated(path)
-    header, data = _read_table(path)
+    header, data = _read_table(path, _csv_form(spec), required=(spec.time, *spec.joints))
     col = {h: i for i, h in enumerate(header)}
-    missing = [c for c in (spec.time, *spec.joints) if c not in col]
-    if missing:
-        raise file_error(path, "columns", f"columns {[spec.time, *spec.joints]}",
-                         f"missing {missing} (header: {header})")
     t = check_time(data[:, col[spec.time]], path, spec.time)
     scale = 1.0 if spec.angle_unit == "deg" else 180.0 / math.pi
     raw = np.column_stack([data[:, col[c]] for c in spec.joints])
@@ -394,6 +431,74 @@ def _match_column(labels, target):
     return None
 
 
+#: The expected form of an OpenSim storage file, for messages.
+STORAGE_FORM = ("a UTF-8 OpenSim storage text (.mot / .sto: header lines closed by 'endheader', "
+                "a tab-separated row of column labels, rows of numbers)")
+
+
+def read_storage(path):
+    """Header, column labels and numbers of an OpenSim ``.mot`` / ``.sto`` storage file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    header : dict of str to str
+        ``key=value`` lines before ``endheader``.
+    labels : list of str
+        Column labels, one per column.
+    data : ndarray, shape (n_rows, n_columns)
+
+    Raises
+    ------
+    GaitDataError
+        Not UTF-8 text, no ``endheader``, fewer than 2 data rows, a row of the wrong length or
+        a field that is not a number (the row is named).
+    """
+    path = Path(path)
+    lines = read_text(path, STORAGE_FORM).splitlines()
+    header_end = None
+    header = {}
+    for i, line in enumerate(lines):
+        s = line.strip()
+        if s.lower() == "endheader":
+            header_end = i
+            break
+        if "=" in s:
+            k, _, v = s.partition("=")
+            header[k.strip()] = v.strip()
+    if header_end is None:
+        raise file_error(path, "header", "a header closed by 'endheader'", "no 'endheader' line")
+    body = [(i + 1, ln) for i, ln in enumerate(lines) if i > header_end and ln.strip()]
+    if len(body) < 3:
+        raise file_error(path, "data", "a label row and at least 2 data rows", f"{len(body)} row(s)")
+    labels = [c.strip() for c in re.split(r"\t", body[0][1].strip())]
+    if len(labels) == 1:
+        labels = body[0][1].split()
+    data = np.empty((len(body) - 1, len(labels)))
+    for k, (line_no, ln) in enumerate(body[1:]):
+        fields = ln.split()
+        if len(fields) != len(labels):
+            raise file_error(path, f"line {line_no}", f"{len(labels)} numbers (as labelled)",
+                             f"{len(fields)} fields")
+        try:
+            data[k] = [float(x) for x in fields]
+        except ValueError:
+            bad = next(x for x in fields if not _is_number(x))
+            raise file_error(path, f"line {line_no}", "numbers", f"{bad[:40]!r}") from None
+    return header, labels, data
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_mot(path, *, coordinates=OPENSIM_COORDINATES, knee_sign="auto",
              in_degrees: bool | None = None, pelvis=("pelvis_tx", "pelvis_ty", "pelvis_tilt"),
              sidecar=True) -> GaitRecording:
@@ -419,35 +524,7 @@ def read_mot(path, *, coordinates=OPENSIM_COORDINATES, knee_sign="auto",
     GaitRecording
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise file_error(path, "file", "a readable OpenSim text file", f"{type(exc).__name__}: {exc}") from None
-    header_end = None
-    header = {}
-    for i, line in enumerate(lines):
-        s = line.strip()
-        if s.lower() == "endheader":
-            header_end = i
-            break
-        if "=" in s:
-            k, _, v = s.partition("=")
-            header[k.strip()] = v.strip()
-    if header_end is None:
-        raise file_error(path, "header", "a header closed by 'endheader'", "no 'endheader' line")
-    body = [ln for ln in lines[header_end + 1:] if ln.strip()]
-    if len(body) < 3:
-        raise file_error(path, "data", "a label row and at least 2 data rows", f"{len(body)} row(s)")
-    labels = [c.strip() for c in re.split(r"\t", body[0].strip())]
-    if len(labels) == 1:
-        labels = body[0].split()
-    try:
-        data = np.array([[float(x) for x in ln.split()] for ln in body[1:]])
-    except ValueError as exc:
-        raise file_error(path, "data", "numeric rows", str(exc)) from None
-    if data.ndim != 2 or data.shape[1] != len(labels):
-        raise file_error(path, "data", f"{len(labels)} columns per row (as labelled)",
-                         f"rows of {data.shape[-1] if data.ndim == 2 else 'varying'} values")
+    header, labels, data = read_storage(path)
     if in_degrees is None:
         deg = header.get("inDegrees", "yes").strip().lower() in ("yes", "true", "1")
     else:
@@ -508,11 +585,208 @@ def read_mot(path, *, coordinates=OPENSIM_COORDINATES, knee_sign="auto",
 # C3D
 # --------------------------------------------------------------------------------------------
 
+#: The expected form of a C3D file, for messages.
+C3D_FORM = "a C3D file (a 512-byte header whose second byte is 0x50, parameter and data sections)"
+_C3D_PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
+
+
+def _c3d_sign_negative(b: bytes, processor: int) -> bool:
+    """Sign of a 4-byte float in the file's processor format (Intel/DEC: little-endian words)."""
+    return bool((b[0] if processor == 86 else (b[1] if processor == 85 else b[3])) & 0x80)
+
+
+def _c3d_parameter_records(raw: bytes, pstart: int, pend: int, e: str, path) -> dict:
+    """{(GROUP, NAME): (type, dims, data bytes)} of a C3D parameter section, every record checked
+    to lie inside the section."""
+    import struct
+
+    groups, records = {}, []
+    pos = pstart + 4
+    while pos + 2 <= pend:
+        n_chars, group_id = struct.unpack_from("bb", raw, pos)
+        if n_chars == 0:
+            break
+        name = raw[pos + 2:pos + 2 + abs(n_chars)].decode("latin-1").upper()
+        ptr = pos + 2 + abs(n_chars)
+        if ptr + 2 > pend:
+            raise file_error(path, "parameter section", "records inside the section",
+                             f"a record at byte {pos} running past its end (byte {pend})")
+        offset = struct.unpack_from(e + "h", raw, ptr)[0]
+        end = ptr + 2
+        if group_id < 0:
+            groups[-group_id] = name
+        else:  # a parameter: type, dimensions, data, description
+            if end + 2 > pend:
+                raise file_error(path, "parameter section", "records inside the section",
+                                 f"a parameter at byte {pos} running past its end (byte {pend})")
+            ptype, n_dims = struct.unpack_from("bb", raw, end)
+            if ptype not in (-1, 1, 2, 4):
+                raise file_error(path, "parameter section", "parameter types -1, 1, 2 or 4",
+                                 f"type {ptype} at byte {end}")
+            if not 0 <= n_dims <= 7:
+                raise file_error(path, "parameter section", "parameters of 0-7 dimensions",
+                                 f"{n_dims} dimensions at byte {end + 1}")
+            dims = tuple(raw[end + 2:end + 2 + n_dims])
+            size = abs(ptype) * int(np.prod(dims, dtype=np.int64))
+            data = raw[end + 2 + n_dims:end + 2 + n_dims + size]
+            records.append((group_id, name, ptype, dims, data))
+            end += 2 + n_dims + size
+        if end + 1 > pend:
+            raise file_error(path, "parameter section", "records inside the section",
+                             f"a record at byte {pos} running past its end (byte {pend})")
+        n_desc = struct.unpack_from("b", raw, end)[0]
+        end += 1 + n_desc
+        if n_desc < 0 or end > pend:
+            raise file_error(path, "parameter section", "records inside the section",
+                             f"a record at byte {pos} with a description of {n_desc} bytes")
+        if offset == 0:
+            break
+        nxt = ptr + offset
+        if nxt != end:  # as ezc3d requires: each record ends where its pointer says
+            raise file_error(path, "parameter section", f"the record at byte {pos} to end where its pointer "
+                             f"says (byte {nxt})", f"a record ending at byte {end}")
+        pos = nxt
+    return {(groups.get(g, f"#{g}"), name): (t, d, data) for g, name, t, d, data in records}
+
+
+def _check_c3d_required(params: dict, has_analogs: bool, e: str, path) -> None:
+    """The parameters ezc3d needs to read the data (it crashes without some of them)."""
+    import struct
+
+    def count(group, name, types):
+        rec = params.get((group, name))
+        if rec is None:
+            raise file_error(path, f"{group}:{name}", "the parameter (needed to read the data)", "none")
+        ptype, dims, data = rec
+        if ptype not in types:
+            raise file_error(path, f"{group}:{name}", "a number" + ("" if len(types) == 1 else "s"),
+                             f"parameter type {ptype}")
+        return int(np.prod(dims, dtype=np.int64)), ptype, data
+
+    for name in ("USED", "SCALE", "RATE"):
+        if count("POINT", name, (1, 2, 4))[0] < 1:
+            raise file_error(path, f"POINT:{name}", "at least one value", "none")
+    if not has_analogs:
+        return
+    n, ptype, data = count("ANALOG", "USED", (1, 2))
+    if n < 1:
+        raise file_error(path, "ANALOG:USED", "one value", "none")
+    used = data[0] if ptype == 1 else struct.unpack_from(e + "H", data, 0)[0]
+    for name, need in (("SCALE", used), ("OFFSET", used), ("GEN_SCALE", 1), ("RATE", 1)):
+        have = count("ANALOG", name, (1, 2, 4))[0]
+        if have < need:
+            raise file_error(path, f"ANALOG:{name}", f"at least {need} value(s) (ANALOG:USED = {used})",
+                             f"{have}")
+
+
+def check_c3d_layout(path) -> dict:
+    """Check a C3D file's structure before ``ezc3d`` reads it; return what the header declares.
+
+    ``ezc3d`` crashes the process (segmentation fault) on some truncated files and silently
+    returns fewer frames on others, so the header, the parameter section (every group and
+    parameter record must lie inside it) and the data section's length are checked here.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+        ``n_points``, ``analog_per_frame``, ``first_frame``, ``last_frame``, ``processor``,
+        ``float_data``, ``data_bytes_needed`` (None when the header's frame count is not used).
+
+    Raises
+    ------
+    GaitDataError
+        Not a C3D file, or truncated / inconsistent (the message gives the byte counts).
+    """
+    import struct
+
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise file_error(path, "file", C3D_FORM, f"{type(exc).__name__}: {exc.strerror or exc}") from None
+    size = len(raw)
+    if size == 0:
+        raise file_error(path, "file", C3D_FORM, "an empty file (0 bytes)")
+    if size < 512 or raw[1] != 0x50:
+        got = f"{size} bytes" if size < 512 else f"second byte 0x{raw[1]:02x}: not a C3D file"
+        raise file_error(path, "header", C3D_FORM, got)
+    pstart = (raw[0] - 1) * 512
+    if raw[0] < 2 or size < pstart + 4:
+        raise file_error(path, "header", C3D_FORM + " whose parameter section is inside the file",
+                         f"parameter block {raw[0]} in a file of {size} bytes (truncated?)")
+    n_blocks, processor = raw[pstart + 2], raw[pstart + 3]
+    if processor not in _C3D_PROCESSORS:
+        raise file_error(path, "parameter section", "processor type 84 (Intel), 85 (DEC) or 86 (MIPS)",
+                         f"{processor}")
+    pend = pstart + n_blocks * 512
+    if n_blocks == 0 or size < pend:
+        raise file_error(path, "parameter section", f"{n_blocks} block(s) of 512 bytes from byte {pstart}",
+                         f"a file of {size} bytes: truncated")
+    e = ">" if processor == 86 else "<"
+    params = _c3d_parameter_records(raw, pstart, pend, e, path)
+    h = struct.unpack_from(e + "BBHHHHH", raw, 0)
+    _check_c3d_required(params, h[3] > 0, e, path)
+    n_points, analog_per_frame, first, last = h[2], h[3], h[4], h[5]
+    float_data = _c3d_sign_negative(raw[12:16], processor)
+    data_block = struct.unpack_from(e + "H", raw, 16)[0]
+    info = {"n_points": n_points, "analog_per_frame": analog_per_frame, "first_frame": first,
+            "last_frame": last, "processor": _C3D_PROCESSORS[processor], "float_data": float_data,
+            "data_bytes_needed": None}
+    if last >= first and last < 65535:  # 65535: the frame count is kept elsewhere (long files)
+        if data_block < 2:
+            raise file_error(path, "header", "a data section after the header", f"data block {data_block}")
+        frame_bytes = (4 if float_data else 2) * (4 * n_points + analog_per_frame)
+        need = (data_block - 1) * 512 + (last - first + 1) * frame_bytes
+        info["data_bytes_needed"] = need
+        if size < need:
+            raise file_error(path, "data", f"{last - first + 1} frames of {frame_bytes} bytes from byte "
+                             f"{(data_block - 1) * 512} ({need} bytes in all, as the header declares)",
+                             f"a file of {size} bytes: truncated")
+    return info
+
+
 def _param(c3d, group, name, default=None):
     try:
         return c3d["parameters"][group][name]["value"]
     except KeyError:
         return default
+
+
+def open_c3d(path, *, force_platforms: bool = False):
+    """``ezc3d.c3d`` of a file whose layout :func:`check_c3d_layout` accepted.
+
+    Parameters
+    ----------
+    path : str or Path
+    force_platforms : bool
+        Let ezc3d compute the force platforms' forces (``c["data"]["platform"]``).
+
+    Raises
+    ------
+    GaitDataError
+        Not a readable C3D file, truncated, or ezc3d read fewer frames than the header declares.
+    """
+    try:
+        import ezc3d
+    except ImportError:  # pragma: no cover - ezc3d is a declared dependency
+        raise file_error(path, "reader", "the ezc3d package installed", "ImportError") from None
+    path = Path(path)
+    if not path.exists():
+        raise file_error(path, "file", "an existing C3D file", "no such file")
+    layout = check_c3d_layout(path)
+    try:
+        c = ezc3d.c3d(str(path), extract_forceplat_data=force_platforms)
+    except Exception as exc:  # ezc3d raises plain RuntimeError / OSError / ValueError
+        raise file_error(path, "file", C3D_FORM, f"{type(exc).__name__}: {exc}") from None
+    n_declared = layout["last_frame"] - layout["first_frame"] + 1
+    n_read = int(np.asarray(c["data"]["points"]).shape[2]) if layout["n_points"] else n_declared
+    if layout["data_bytes_needed"] is not None and n_read != n_declared:
+        raise file_error(path, "data", f"{n_declared} frames (as the header declares)", f"{n_read} frames read")
+    return c
 
 
 def read_c3d(path, *, labels=PIG_ANGLE_LABELS, component: int = 0, signs=(1.0,) * 6,
@@ -539,16 +813,7 @@ def read_c3d(path, *, labels=PIG_ANGLE_LABELS, component: int = 0, signs=(1.0,) 
     GaitRecording
     """
     path = Path(path)
-    try:
-        import ezc3d
-    except ImportError:  # pragma: no cover - ezc3d is a declared dependency
-        raise file_error(path, "reader", "the ezc3d package installed", "ImportError") from None
-    if not path.exists():
-        raise file_error(path, "file", "an existing C3D file", "no such file")
-    try:
-        c = ezc3d.c3d(str(path))
-    except Exception as exc:  # ezc3d raises plain RuntimeError / ValueError
-        raise file_error(path, "file", "a readable C3D file", f"{type(exc).__name__}: {exc}") from None
+    c = open_c3d(path)
     rate = float(np.ravel(_param(c, "POINT", "RATE", [0.0]))[0] or c["header"]["points"]["frame_rate"])
     if not rate > 0:
         raise file_error(path, "POINT:RATE", "a positive frame rate (Hz)", repr(rate))
@@ -616,6 +881,8 @@ def read_c3d(path, *, labels=PIG_ANGLE_LABELS, component: int = 0, signs=(1.0,) 
         },
         "frame_rate_hz": rate,
         "first_frame": first,
+        "force_platforms": int(np.ravel(_param(c, "FORCE_PLATFORM", "USED", [0]))[0]) if np.size(
+            _param(c, "FORCE_PLATFORM", "USED", [0])) else 0,
         "ignored_events": ignored,
         "time_is_normalized": False,
         "sidecar": {},

@@ -39,12 +39,39 @@ from exo_dynamics.joints import (JOINT_NAMES, clinical_deg_to_model, clinical_ra
 from .errors import GaitDataError, ParameterError, file_error
 from .fourier import evaluate_series
 
-__all__ = ["GaitReference", "FORMAT", "FORMAT_VERSION", "COEFFICIENTS_LAYOUT"]
+__all__ = ["GaitReference", "FORMAT", "FORMAT_VERSION", "COEFFICIENTS_LAYOUT", "PERIOD_RANGE_S",
+           "check_period"]
 
 FORMAT = "exo_gait_reference"
 FORMAT_VERSION = 1
 COEFFICIENTS_LAYOUT = ("[a0, a1..aH, b1..bH]; q(t) = a0 + sum_k a_k cos(k w t) + b_k sin(k w t), "
                        "w = 2 pi / period_s, t = 0 at right heel strike; model radians")
+
+
+#: Plausible gait cycle durations, s: a stride of walking lasts about 0.8-2 s; outside this range
+#: the time base is wrong (ms read as s, a frame rate mislabelled) or it is not walking.
+PERIOD_RANGE_S = (0.3, 5.0)
+
+
+def check_period(period, name: str = "period") -> float:
+    """``period`` as a float if it is a plausible gait cycle duration (:data:`PERIOD_RANGE_S`).
+
+    Raises
+    ------
+    ParameterError
+        ``<name>: expected a gait cycle duration of 0.3-5 s, got ...``.
+    """
+    lo, hi = PERIOD_RANGE_S
+    expected = f"{name}: expected a gait cycle duration of {lo:g}-{hi:g} s"
+    if isinstance(period, bool):
+        raise ParameterError(f"{expected}, got {period!r}")
+    try:
+        p = float(period)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{expected}, got {period!r}") from None
+    if not (math.isfinite(p) and lo <= p <= hi):
+        raise ParameterError(f"{expected}, got {period!r}" + (" s" if math.isfinite(p) else ""))
+    return p
 
 
 def _readonly(a):
@@ -84,7 +111,7 @@ class GaitReference:
     coefficients : array_like, shape (6, 2H + 1)
         Fourier coefficients in model radians, layout of the module docstring.
     period : float
-        Cycle duration, s.
+        Cycle duration, s, within :data:`PERIOD_RANGE_S` (0.3-5 s).
     source : str
         Where the cycle came from (file, or the normative model's citation).
     settings : dict, optional
@@ -113,12 +140,7 @@ class GaitReference:
             raise ParameterError(f"coefficients: expected shape (6, 2H+1) with H >= 1, got {c.shape}")
         if not np.all(np.isfinite(c)):
             raise ParameterError("coefficients: expected finite values, got NaN or inf")
-        try:
-            period = float(period)
-        except (TypeError, ValueError):
-            raise ParameterError(f"period: expected a positive number of seconds, got {period!r}") from None
-        if not (math.isfinite(period) and period > 0):
-            raise ParameterError(f"period: expected a positive number of seconds, got {period!r}")
+        period = check_period(period)
         if not isinstance(source, str) or not source:
             raise ParameterError(f"source: expected a non-empty string, got {source!r}")
         pct = mean = sd = None
@@ -280,19 +302,14 @@ class GaitReference:
         Parameters
         ----------
         period : float
-            New cycle duration, s.
+            New cycle duration, s, within :data:`PERIOD_RANGE_S`.
 
         Returns
         -------
         GaitReference
             ``settings["period_override"]`` records the original period.
         """
-        try:
-            p = float(period)
-        except (TypeError, ValueError):
-            raise ParameterError(f"period: expected a positive number of seconds, got {period!r}") from None
-        if not (math.isfinite(p) and p > 0):
-            raise ParameterError(f"period: expected a positive number of seconds, got {period!r}")
+        p = check_period(period)
         settings = self.settings
         original = settings.get("period_override", {}).get("original_period_s", self._period)
         settings["period_override"] = {"original_period_s": original, "period_s": p}
