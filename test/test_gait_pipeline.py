@@ -185,8 +185,10 @@ def test_plot_of_the_default_model(tmp_path):
 # ------------------------------------------------------------------ the shared real files
 
 REAL = {
-    # file stem: (events carry a marker/force-plate reference, expected accepted cycles)
-    "opensim_subject01_1.13ms-treadmill-g10dof": (True, 1),
+    # file stem: (the file's events come from force plates, expected accepted cycles). The g10dof
+    # events are marker-based (Zeni), which fire 18-30 ms before the plates: the detector is
+    # measured against force plates (test_gait_grf.py), not against them.
+    "opensim_subject01_1.13ms-treadmill-g10dof": (False, 1),
     "opensim_subject01_1.13ms-treadmill-g2392": (False, 1),
     "rajagopal2016_subject11noload_1.26ms-overground": (True, 1),
 }
@@ -196,13 +198,13 @@ SCHWARTZ = ["veryslow", "slow", "free", "fast", "veryfast"]
 @needs_shared
 @pytest.mark.parametrize("stem", sorted(REAL))
 def test_shared_recordings_process(stem, tmp_path):
-    reference_events, n_cycles = REAL[stem]
+    plate_events, n_cycles = REAL[stem]
     ref, rep = process_recording(SHARED / f"{stem}.csv")
     assert rep.n_accepted == n_cycles
     assert rep.events["used"] == "file"
-    # the kinematic detector agrees with the file's events (marker- or force-plate based: 20 ms)
+    # the kinematic detector finds every file event, within 20 ms of the force-plate ones
     assert rep.events["missed"] == 0
-    if reference_events:
+    if plate_events:
         assert rep.events["max_abs_difference_ms"] <= 20.0, rep.format_text()
     # peak |qdd_d|: physiological (below 200 rad/s^2), no larger than the filtered finite difference
     # of the same data allows, and below the unfiltered finite difference

@@ -26,12 +26,24 @@ from exo_dynamics.joints import clinical_deg_to_model
 
 from .errors import ParameterError
 
-__all__ = ["DETECTORS", "DEFAULT_HEIGHT_M", "leg_kinematics", "detect_heel_strikes",
-           "match_events", "segment_lengths"]
+__all__ = ["DETECTORS", "DEFAULT_HEIGHT_M", "HS_OFFSET_S", "HS_ERROR_MS", "leg_kinematics", "detect_heel_strikes",
+           "ankle_posterior_times", "match_events", "segment_lengths"]
 
 DETECTORS = ("foot_pitch", "ankle_anterior")
 #: Default body height when neither a subject nor a height is known, m.
 DEFAULT_HEIGHT_M = 1.75
+#: Constant added to each detector's landmark time, s: minus its mean error against the
+#: force-plate heel strikes of the two shared trials, each trial weighted equally (module
+#: docstring), rounded to 1 ms.
+HS_OFFSET_S = {"foot_pitch": 0.019, "ankle_anterior": 0.021}
+#: Error (detected minus force plate, ms) of each detector with its HS_OFFSET_S, on the events
+#: the offset was chosen on: 11 measurements of 7 force-plate heel strikes (the subject01 trial
+#: through two IK models, the Rajagopal trial), docs/gait_pipeline.md. Checked against the
+#: shared data by test/test_gait_grf.py.
+HS_ERROR_MS = {
+    "foot_pitch": {"mean": -3.7, "sd": 8.0, "max_abs": 15.4, "n": 11, "events": 7, "trials": 2},
+    "ankle_anterior": {"mean": -1.5, "sd": 5.1, "max_abs": 10.2, "n": 11, "events": 7, "trials": 2},
+}
 
 
 def segment_lengths(subject=None, *, thigh_length_m=None, shank_length_m=None, height_m=None):
@@ -130,9 +142,25 @@ def _parabolic_peak(y, i):
     return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
 
 
+def _stride_extrema(x, dt: float, min_stride_s: float, prominence_fraction: float = 0.25):
+    """Indices of the prominent maxima of ``x``, at most one per ``min_stride_s``.
+
+    ``x`` is padded with its minimum at both ends, so that a maximum near an end of the file
+    (a stride cut by the recording) counts with the rise on its one complete side; the first
+    and last samples themselves are never maxima (nothing shows that ``x`` turns there).
+    """
+    span = float(np.ptp(x))
+    lo = float(np.min(x))
+    padded = np.concatenate([[lo], x, [lo]])
+    peaks, _ = find_peaks(padded, distance=max(1, int(min_stride_s / dt)),
+                          prominence=prominence_fraction * span)
+    peaks = peaks - 1
+    return peaks[(peaks > 0) & (peaks < x.size - 1)]
+
+
 def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "foot_pitch",
                         segment_lengths_m, pelvis_tilt_deg=None,
-                        min_stride_s: float = 0.5, window_s=(-0.06, 0.10)):
+                        min_stride_s: float = 0.5, window_s=(-0.06, 0.10), offset_s=None):
     """Heel-strike times of one leg, from (filtered) joint angles.
 
     Parameters
@@ -150,6 +178,10 @@ def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "foot_pi
         Shortest time between two heel strikes of one leg, s.
     window_s : (float, float)
         Search window of the refinement around each candidate, s.
+    offset_s : float, optional
+        Added to every detected time, s. None: :data:`HS_OFFSET_S` of the method (the bias
+        measured against force plates, see the module docstring); 0 for the uncorrected
+        landmark.
 
     Returns
     -------
@@ -162,13 +194,15 @@ def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "foot_pi
         raise ParameterError(f"method: expected one of {DETECTORS}, got {method!r}")
     if side not in ("l", "r"):
         raise ParameterError(f"side: expected 'l' or 'r', got {side!r}")
+    offset = HS_OFFSET_S[method] if offset_s is None else float(offset_s)
+    if not (np.isfinite(offset) and abs(offset) <= 0.1):
+        raise ParameterError(f"offset_s: expected a correction within +/- 0.1 s, got {offset_s!r}")
     t = np.asarray(time_s, dtype=float)
     dt = (t[-1] - t[0]) / (t.size - 1)
     ax, pitch = leg_kinematics(angles_deg, side, segment_lengths_m, pelvis_tilt_deg)
-    span = float(np.ptp(ax))
-    if span <= 0:
+    if float(np.ptp(ax)) <= 0:
         return np.array([]), ["ankle does not move"]
-    peaks, _ = find_peaks(ax, distance=max(1, int(min_stride_s / dt)), prominence=0.25 * span)
+    peaks = _stride_extrema(ax, dt, min_stride_s)
     notes = []
     out = []
     for i in peaks:
@@ -188,7 +222,38 @@ def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "foot_pi
             out.append(t[i] + _parabolic_peak(ax, i) * dt)
         else:
             out.append(t[k] + _parabolic_peak(pitch, k) * dt)
-    return np.asarray(out, dtype=float), notes
+    return np.asarray(out, dtype=float) + offset, notes
+
+
+def ankle_posterior_times(time_s, angles_deg, side: str, *, segment_lengths_m, pelvis_tilt_deg=None,
+                          min_stride_s: float = 0.5):
+    """Times of the ankle's most posterior position relative to the hip (just before toe-off).
+
+    Used to pair force-plate contacts with the feet (:func:`exo_gait_player.grf.pair_contacts`),
+    not as a toe-off detector (it is not measured against force plates).
+
+    Parameters
+    ----------
+    time_s : ndarray, shape (N,)
+        Uniform sample times, s.
+    angles_deg : ndarray, shape (N, 6)
+        Filtered clinical angles, deg.
+    side : {"l", "r"}
+    segment_lengths_m : sequence of 7 float
+    pelvis_tilt_deg : ndarray, shape (N,), optional
+    min_stride_s : float
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        s, located to a fraction of a sample.
+    """
+    t = np.asarray(time_s, dtype=float)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    ax, _ = leg_kinematics(angles_deg, side, segment_lengths_m, pelvis_tilt_deg)
+    if float(np.ptp(ax)) <= 0:
+        return np.array([])
+    return np.array([t[i] + _parabolic_peak(-ax, i) * dt for i in _stride_extrema(-ax, dt, min_stride_s)])
 
 
 def match_events(reference_s, detected_s, tolerance_s: float = 0.2):
