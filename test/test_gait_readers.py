@@ -11,6 +11,7 @@ from exo_gait_player.errors import ConfigFileError, GaitDataError
 from exo_gait_player.readers import (ColumnSpec, OPENSIM_COORDINATES, read_c3d, read_csv, read_mot,
                                      read_recording, write_csv)
 from exo_gait_player.synthetic import synthetic_recording
+from gait_files import write_c3d
 
 
 @pytest.fixture(scope="module")
@@ -158,41 +159,9 @@ def test_mot_missing_coordinate_and_header(tmp_path, rec):
         read_mot(q)
 
 
-def _write_c3d(path, rec, *, labels=None, prefix="Sub01:", events=True, markers=True):
-    ezc3d = pytest.importorskip("ezc3d")
-    c = ezc3d.c3d()
-    labels = labels or ["LHipAngles", "LKneeAngles", "LAnkleAngles", "RHipAngles", "RKneeAngles", "RAnkleAngles"]
-    names = [prefix + lb for lb in labels]
-    n = rec.n_samples
-    pts = np.zeros((4, len(names) + (4 if markers else 0), n))
-    for j in range(len(labels)):
-        pts[0, j] = rec.angles_deg[:, j]
-        pts[1, j] = 3.0  # frontal-plane component: must be ignored
-    if markers:
-        names += [prefix + m for m in ("LASI", "RASI", "LPSI", "RPSI")]
-        for k in range(4):
-            pts[0, len(labels) + k] = 1000 * rec.pelvis_x_m + (k - 1.5) * 50
-            pts[2, len(labels) + k] = 1000 * rec.pelvis_y_m + (10 if k < 2 else -10)
-    pts[3] = 1.0
-    c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
-    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(names)
-    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
-    c["data"]["points"] = pts
-    if events:
-        r, l = rec.events_s["r_hs"], rec.events_s["l_hs"]
-        ctx = ["Right"] * len(r) + ["Left"] * len(l) + ["General"]
-        lab = ["Foot Strike"] * (len(r) + len(l)) + ["Event"]
-        times = np.concatenate([r, l, [0.5]])
-        c.add_parameter("EVENT", "CONTEXTS", ctx)
-        c.add_parameter("EVENT", "LABELS", lab)
-        c.add_parameter("EVENT", "TIMES", np.vstack([np.zeros_like(times), times]))
-        c.add_parameter("EVENT", "USED", [len(times)])
-    c.write(str(path))
-
-
 def test_c3d_plug_in_gait(tmp_path, rec):
     p = tmp_path / "trial.c3d"
-    _write_c3d(p, rec)
+    write_c3d(p, rec)
     back = read_c3d(p)
     np.testing.assert_allclose(back.time_s, rec.time_s, atol=1e-9)
     np.testing.assert_allclose(back.angles_deg, rec.angles_deg, atol=1e-3)  # float32 storage
@@ -205,7 +174,7 @@ def test_c3d_plug_in_gait(tmp_path, rec):
 
 def test_c3d_missing_angles(tmp_path, rec):
     p = tmp_path / "few.c3d"
-    _write_c3d(p, rec, labels=["LHipAngles", "LKneeAngles", "LAnkleAngles", "RHipAngles", "RKneeAngles", "RFootProgress"],
+    write_c3d(p, rec, labels=["LHipAngles", "LKneeAngles", "LAnkleAngles", "RHipAngles", "RKneeAngles", "RFootProgress"],
                events=False, markers=False)
     with pytest.raises(GaitDataError, match=r"few.c3d: POINT:LABELS: expected angle outputs .* got missing \['RAnkleAngles'\]"):
         read_c3d(p)
