@@ -4,7 +4,8 @@ The old `process` is kept verbatim in `gait_legacy_pipeline.py` (a frozen copy o
 both run on the same inputs here and must agree exactly: the saved reference JSON (every float
 compared with ==), the report's JSON form, and the per-cycle arrays. Keys added to the settings
 or the report after the refactor (force-plate events, issue #13) are named in NEW_KEYS and
-removed before the comparison; nothing else may differ.
+removed before the comparison; nothing else may differ. Both call the live detector and readers,
+so this tests the pipeline's restructuring, not those modules.
 """
 
 from pathlib import Path
@@ -21,7 +22,7 @@ from exo_gait_player.synthetic import synthetic_recording
 
 #: settings / report keys that exist only since the refactor (top level of each dict)
 NEW_KEYS = {"settings": {"grf_threshold_n", "grf_min_contact_s", "grf_min_swing_s", "events_expected_error",
-                         "events_detail"},
+                         "events_detail", "force_plates_file", "detector_offset_ms"},
             "events": {"force_plates", "expected_error"}}
 
 
@@ -44,6 +45,8 @@ def _run(fn, rec, options):
 
 
 def _assert_identical(rec, **options):
+    # the default detector changed since (ankle_anterior, issue #13): both get the same one
+    options.setdefault("detector", "foot_pitch")
     old, new = _run(legacy.process, rec, options), _run(process, rec, options)
     assert old.keys() == new.keys()
     if "error" in old:

@@ -40,13 +40,15 @@ from scipy.interpolate import CubicSpline
 
 from exo_dynamics.joints import JOINT_NAMES
 
-from .errors import GaitDataError, ParameterError, file_error
-from .events import DETECTORS, detect_heel_strikes, match_events, segment_lengths
+from .errors import GaitDataError, ParameterError, TooFewCyclesError, file_error
+from .events import (DETECTORS, HS_ERROR_MS, HS_OFFSET_S, ankle_posterior_times, detect_heel_strikes,
+                     match_events, segment_lengths)
 from .filtering import EDGE_MODES, check_filter_rate, fill_gaps, lowpass, uniform_grid
 from .fourier import fit_series
-from .readers import read_recording
+from .grf import ForcePlateEvents, GroundReactionForces, force_plate_events, read_grf, read_grf_c3d
+from .readers import NO_MOTION_DEG, read_recording
 from .recording import GaitRecording
-from .reference import GaitReference
+from .reference import PERIOD_RANGE_S, GaitReference, check_period
 
 __all__ = [
     "process_recording", "process", "ProcessingReport", "DEFAULTS", "CycleStatus", "EventSource",
@@ -59,12 +61,16 @@ __all__ = [
 #: Default processing settings (the paper's filter; the rest are this project's choices).
 DEFAULTS = dict(
     cutoff_hz=8.0, filter_order=4, edge="auto", pad_s=1.0, max_gap_s=0.1,
-    events="auto", detector="foot_pitch", use_pelvis_tilt=True,
+    events="auto", detector="ankle_anterior", detector_offset_ms=None, use_pelvis_tilt=True,
     subject=None, thigh_length_m=None, shank_length_m=None, height_m=None, min_stride_s=0.5,
     n_points=101, n_harmonics=8, min_cycles=1, max_duration_deviation=0.2,
     shape_z_limit=3.5, shape_min_rms_deg=3.0, include_pelvis=True, period_s=None,
     event_tolerance_ms=20.0, one_cycle=False,
+    grf_threshold_n=20.0, grf_min_contact_s=0.05, grf_min_swing_s=0.1,
 )
+
+#: Values of the ``events`` option.
+EVENT_CHOICES = ("auto", "force_plates", "file", "kinematic")
 
 #: Largest start-to-end difference (deg) for which a one-cycle file counts as already closed
 #: (its last sample is the next cycle's first).
@@ -84,6 +90,8 @@ class EventSource(str, enum.Enum):
 
     FILE = "file"
     KINEMATIC = "kinematic"
+    FORCE_PLATES = "force_plates"
+    FORCE_PLATES_AND_KINEMATIC = "force_plates+kinematic"
 
 
 # ------------------------------------------------------------------------------------------------
@@ -215,6 +223,14 @@ class HeelStrikes:
     segment_lengths_m : tuple of 7 float
         Model segment lengths used by the detector, m.
     segment_lengths_note : str
+    force_plates : ForcePlateEvents or None
+        The contacts and events of the force file, when one was given.
+    sources : tuple of EventSource
+        Where each of ``times_s`` came from.
+    expected_error : dict of str to str
+        What is known of the error of the events used, per source.
+    recording_range_s : (float, float)
+        First and last sample of the kinematics, s.
     """
 
     times_s: np.ndarray
@@ -227,6 +243,10 @@ class HeelStrikes:
     detector_notes: list
     segment_lengths_m: tuple
     segment_lengths_note: str
+    force_plates: ForcePlateEvents | None = None
+    sources: tuple = ()
+    expected_error: dict = field(default_factory=dict)
+    recording_range_s: tuple = (-np.inf, np.inf)
 
     @property
     def differences_ms(self) -> list:
@@ -259,7 +279,26 @@ class HeelStrikes:
             "within_tolerance": None if mx is None else bool(mx <= tolerance_ms and self.missed == 0),
             "detector_notes": self.detector_notes,
             "segment_lengths_m": list(self.segment_lengths_m),
+            "expected_error": self.expected_error,
+            "force_plates": None if self.force_plates is None else self._plates_dict(),
         }
+
+    def _plates_dict(self) -> dict:
+        d = self.force_plates.to_dict()
+        d["used_s"] = [float(t) for t, s in zip(self.times_s, self.sources) if s is EventSource.FORCE_PLATES]
+        d["kinematic_filled_s"] = [float(t) for t, s in zip(self.times_s, self.sources)
+                                   if s is EventSource.KINEMATIC]
+        lo, hi = self.recording_range_s
+
+        def plate(side):
+            t = self.force_plates.times(side, "hs")
+            return t[(t >= lo) & (t <= hi)]
+
+        d["detected_minus_plates"] = {f"{s}_hs": match_events(plate(s), self.detected_s[f"{s}_hs"], 0.2)[0]
+                                      for s in ("r", "l")}
+        d["file_minus_plates"] = {k: match_events(plate(k[0]), v, 0.2)[0]
+                                  for k, v in self.file_events_s.items() if k in ("r_hs", "l_hs")}
+        return d
 
 
 @dataclass
@@ -410,6 +449,19 @@ class ProcessingReport:
             if mx is not None:
                 L.append(f"  max |difference| {mx:.1f} ms (tolerance {st['event_tolerance_ms']:g} ms): "
                          f"{'within' if ev['within_tolerance'] else 'NOT within'}")
+        fp = ev.get("force_plates")
+        if fp:
+            L.append(f"  force plates ({fp['assignment']}, {fp['threshold_n']:g} N): "
+                     + "; ".join(f"{k} {_fmt_times(v)}" for k, v in fp["events_s"].items()))
+            for c in fp["contacts"]:
+                if c["pairing"] and c["pairing"].startswith("not paired"):
+                    L.append(f"    contact on {c['channel']} {_fmt_times([c['on_s'] or c['off_s']])} s {c['pairing']}")
+            for side, pairs in fp["detected_minus_plates"].items():
+                for p in pairs:
+                    dm = "missed" if p["difference_ms"] is None else f"{p['difference_ms']:+.1f} ms"
+                    L.append(f"    detected - plate {side} {p['reference_s']:.4f} s: {dm}")
+        for k, v in (ev.get("expected_error") or {}).items():
+            L.append(f"  expected error ({k}): {v}")
         L.append(f"cycles: {self.n_accepted} accepted of {sum(c['status'] != 'partial' for c in self.cycles)} complete")
         for c in self.cycles:
             extra = f" -- {c['reason']}" if c.get("reason") else ""
@@ -450,16 +502,24 @@ def _check_settings(s: dict) -> dict:
             raise ParameterError(f"{name}: expected {kind}, got {v!r}")
 
     for n in ("cutoff_hz", "pad_s", "max_gap_s", "min_stride_s", "max_duration_deviation",
-              "shape_z_limit", "shape_min_rms_deg", "event_tolerance_ms"):
+              "shape_z_limit", "shape_min_rms_deg", "event_tolerance_ms", "grf_threshold_n",
+              "grf_min_contact_s", "grf_min_swing_s"):
         pos(n)
+    off = out["detector_offset_ms"]
+    if off is not None and (isinstance(off, bool) or not isinstance(off, (int, float, np.number))
+                            or not (math.isfinite(float(off)) and abs(float(off)) <= 100.0)):
+        raise ParameterError(f"detector_offset_ms: expected None (the calibrated correction) or a number "
+                             f"within +/- 100 ms, got {off!r}")
     for n in ("filter_order", "n_points", "n_harmonics", "min_cycles"):
         pos(n, integer=True)
     for n in ("period_s", "thigh_length_m", "shank_length_m", "height_m"):
         pos(n, allow_none=True)
+    if out["period_s"] is not None:
+        check_period(out["period_s"], "period_s")
     if out["edge"] not in EDGE_MODES + ("auto",):
         raise ParameterError(f"edge: expected one of {EDGE_MODES + ('auto',)}, got {out['edge']!r}")
-    if out["events"] not in ("auto", "file", "kinematic"):
-        raise ParameterError(f"events: expected 'auto', 'file' or 'kinematic', got {out['events']!r}")
+    if out["events"] not in EVENT_CHOICES:
+        raise ParameterError(f"events: expected one of {EVENT_CHOICES}, got {out['events']!r}")
     if out["detector"] not in DETECTORS:
         raise ParameterError(f"detector: expected one of {DETECTORS}, got {out['detector']!r}")
     if out["n_points"] < 2 * out["n_harmonics"] + 2:
@@ -472,7 +532,7 @@ def _check_settings(s: dict) -> dict:
 # entry points
 # ------------------------------------------------------------------------------------------------
 
-def process_recording(path, *, reader_options: dict | None = None, **options):
+def process_recording(path, *, reader_options: dict | None = None, grf=None, grf_xml=None, **options):
     """Read a recording and turn it into a :class:`GaitReference` plus a report.
 
     Parameters
@@ -481,6 +541,12 @@ def process_recording(path, *, reader_options: dict | None = None, **options):
         ``.csv`` (project format), ``.mot`` / ``.sto`` (OpenSim) or ``.c3d``.
     reader_options : dict, optional
         Passed to the reader (e.g. ``{"columns": ColumnSpec(...)}``, ``{"knee_sign": -1}``).
+    grf : str, Path or GroundReactionForces, optional
+        Force-plate recording of the same trial on the same time base (``.mot`` / ``.sto`` with
+        an ExternalLoads xml, or ``.c3d``; :mod:`~exo_gait_player.grf`). A ``.c3d`` recording
+        with force platforms uses its own when none is given (and ``events`` allows plates).
+    grf_xml : str or Path, optional
+        The ExternalLoads xml of a ``.mot`` force file (default: ``<stem>.xml`` beside it).
     **options
         Processing settings, see :data:`DEFAULTS` and :func:`process`.
 
@@ -496,14 +562,24 @@ def process_recording(path, *, reader_options: dict | None = None, **options):
     ParameterError
         Bad options.
     """
+    if grf is None and grf_xml is not None:
+        raise ParameterError(f"grf_xml: expected a force file (grf) with it, got only {grf_xml}")
     rec = read_recording(path, **(reader_options or {}))
-    return process(rec, **options)
+    if grf is not None and not isinstance(grf, GroundReactionForces):
+        grf = read_grf(grf, xml=grf_xml)
+    elif (grf is None and rec.metadata.get("reader") == "c3d" and rec.metadata.get("force_platforms", 0)
+          and options.get("events", DEFAULTS["events"]) in ("auto", "force_plates")):
+        grf = read_grf_c3d(path)
+    return process(rec, grf=grf, **options)
 
 
-def process(rec: GaitRecording, **options):
+
+
+def process(rec: GaitRecording, *, grf: GroundReactionForces | None = None, **options):
     """Process an in-memory :class:`GaitRecording` (see :func:`process_recording`).
 
-    Keyword options (defaults in :data:`DEFAULTS`):
+    ``grf`` (:class:`~exo_gait_player.grf.GroundReactionForces`, on the recording's time base)
+    gives force-plate heel strikes. Keyword options (defaults in :data:`DEFAULTS`):
 
     cutoff_hz, filter_order, edge, pad_s
         Low-pass cut-off (Hz), design order, edge extension (``"auto"``: ``"periodic"`` for a
@@ -511,12 +587,18 @@ def process(rec: GaitRecording, **options):
     max_gap_s
         Longest NaN gap filled, s.
     events
-        ``"auto"`` (file right heel strikes if any, else detected), ``"file"`` (required),
-        ``"kinematic"``.
-    detector, use_pelvis_tilt, subject, thigh_length_m, shank_length_m, height_m, min_stride_s
-        Kinematic detector settings: segment lengths of ``subject`` (preset name, YAML path or
-        ``exo_dynamics.Subject``), else Winter's fractions of ``height_m`` (default: the sidecar's
-        subject height, else 1.75 m); ``thigh_length_m`` / ``shank_length_m`` override.
+        ``"auto"`` (force plates where a right heel strike landed on one, the kinematic detector
+        for the other strides; else the file's right heel strikes if 2 or more; else detected),
+        ``"force_plates"``, ``"file"``, ``"kinematic"`` (that source only).
+    detector, detector_offset_ms, use_pelvis_tilt, subject, thigh_length_m, shank_length_m,
+    height_m, min_stride_s
+        Kinematic detector settings: the constant correction added to its times (None: the
+        one calibrated on force plates, ``events.HS_OFFSET_S``); segment lengths of ``subject``
+        (preset name, YAML path or ``exo_dynamics.Subject``), else Winter's fractions of
+        ``height_m`` (default: the sidecar's subject height, else 1.75 m); ``thigh_length_m`` /
+        ``shank_length_m`` override.
+    grf_threshold_n, grf_min_contact_s, grf_min_swing_s
+        Force-plate events: vertical force threshold (N), shortest contact and swing (s).
     n_points, n_harmonics
         Samples per normalised cycle; Fourier harmonics.
     min_cycles, max_duration_deviation, shape_z_limit, shape_min_rms_deg
@@ -534,6 +616,12 @@ def process(rec: GaitRecording, **options):
     report : ProcessingReport
     """
     S = _check_settings(options)
+    if grf is not None and not isinstance(grf, GroundReactionForces):
+        raise ParameterError(f"grf: expected a GroundReactionForces (exo_gait_player.grf.read_grf), "
+                             f"got {type(grf).__name__}")
+    if grf is not None and (S["one_cycle"] or (rec.metadata or {}).get("time_is_normalized")):
+        raise ParameterError("grf: expected no force plates with a one-cycle or time-normalised recording "
+                             "(its ends are the heel strikes), got a force file")
     if S["one_cycle"]:
         rec = as_one_cycle(rec)
         if S["edge"] == "auto":
@@ -543,9 +631,9 @@ def process(rec: GaitRecording, **options):
     samples = to_uniform_grid(rec, base.time_s, S, warnings)
     raw = fill_channel_gaps(samples, S, rec.path, warnings)
     filtered = lowpass_channels(raw.channels, samples.fs_hz, S, base.edge, rec.path)
-    hs = find_heel_strikes(rec, samples.grid_s, filtered, base.events_s, S)
+    hs = find_heel_strikes(rec, samples.grid_s, filtered, base.events_s, S, grf)
     seg = segment_cycles(samples.grid_s, samples.fs_hz, filtered, hs, S, rec.path, warnings)
-    ens = ensemble_average(seg)
+    ens = ensemble_average(seg, rec.path)
     fit = fit_mean_cycle(ens, S["n_harmonics"])
     pelvis = fit_pelvis(seg, rec, filtered, S)
     settings = _reference_settings(S, base.edge, hs, samples)
@@ -698,7 +786,9 @@ class GapFilled:
 def fill_channel_gaps(samples: UniformSamples, S: dict, path, warnings: list) -> GapFilled:
     """Stage 3: fill NaN gaps up to ``max_gap_s`` (PCHIP); longer gaps reject the file.
 
-    A pelvis channel with a gap that is too long is dropped with a warning instead.
+    A pelvis channel with a gap that is too long is dropped with a warning instead. A joint whose
+    range of motion over the recording is below ``readers.NO_MOTION_DEG`` (1 deg) gets a warning
+    (all joints without motion are rejected by the readers).
 
     Parameters
     ----------
@@ -723,6 +813,10 @@ def fill_channel_gaps(samples: UniformSamples, S: dict, path, warnings: list) ->
     ang = np.empty((samples.grid_s.size, 6))
     for j, name in enumerate(JOINT_NAMES):
         ang[:, j], gaps[name] = fill_gaps(ch.angles_deg[:, j], fs, S["max_gap_s"], path, name)
+        rom = float(np.ptp(ang[:, j]))
+        if rom < NO_MOTION_DEG:
+            warnings.append(f"{name}: range of motion {rom:.3g} deg over the recording: a joint without "
+                            f"motion (a constant or placeholder column?)")
     optional = {}
     for key, x in (("pelvis_y", ch.pelvis_y_m), ("pelvis_tilt", ch.pelvis_tilt_deg)):
         if x is None:
@@ -763,11 +857,15 @@ def lowpass_channels(channels: Channels, fs: float, S: dict, edge: str, path) ->
 
 
 def find_heel_strikes(rec: GaitRecording, grid: np.ndarray, filtered: Channels, events: dict,
-                      S: dict) -> HeelStrikes:
+                      S: dict, grf: GroundReactionForces | None = None) -> HeelStrikes:
     """Stage 5: the right heel strikes that cut the cycles.
 
-    The kinematic detector always runs on both legs, so that its agreement with the file's heel
-    strikes is reported.
+    Priority with ``events="auto"``: force plates (when ``grf`` is given and a right heel strike
+    landed on a plate; kinematic heel strikes fill the strides that did not land on one), else
+    the file's events (2 or more right heel strikes), else the kinematic detector.
+    ``"force_plates"``, ``"file"`` and ``"kinematic"`` use that source only. The kinematic
+    detector always runs on both legs, so that its agreement with the file's and the plates'
+    heel strikes is reported.
 
     Parameters
     ----------
@@ -780,7 +878,9 @@ def find_heel_strikes(rec: GaitRecording, grid: np.ndarray, filtered: Channels, 
     events : dict of str to ndarray
         The file's events on the grid's time base, s.
     S : dict
-        Checked settings (``events``, detector settings).
+        Checked settings (``events``, detector and ``grf_*`` settings).
+    grf : GroundReactionForces, optional
+        Vertical forces on the recording's time base.
 
     Returns
     -------
@@ -789,7 +889,8 @@ def find_heel_strikes(rec: GaitRecording, grid: np.ndarray, filtered: Channels, 
     Raises
     ------
     GaitDataError
-        ``events="file"`` and fewer than 2 right heel strikes in the file.
+        ``events="file"`` / ``"force_plates"`` and fewer than 2 right heel strikes from that
+        source; forces that do not overlap the recording in time.
     """
     path = rec.path
     meta = rec.metadata or {}
@@ -798,35 +899,130 @@ def find_heel_strikes(rec: GaitRecording, grid: np.ndarray, filtered: Channels, 
     height = S["height_m"] if S["height_m"] is not None else sc_subject.get("height_m")
     lengths, len_note = segment_lengths(S["subject"], thigh_length_m=S["thigh_length_m"],
                                         shank_length_m=S["shank_length_m"], height_m=height)
+    tilt = filtered.pelvis_tilt_deg if S["use_pelvis_tilt"] else None
+    offset_s = None if S["detector_offset_ms"] is None else S["detector_offset_ms"] / 1000.0
     detected, det_notes = {}, []
     for side in ("l", "r"):
         times, notes = detect_heel_strikes(
             grid, filtered.angles_deg, side, method=S["detector"], segment_lengths_m=lengths,
-            pelvis_tilt_deg=filtered.pelvis_tilt_deg if S["use_pelvis_tilt"] else None,
-            min_stride_s=S["min_stride_s"])
+            pelvis_tilt_deg=tilt, min_stride_s=S["min_stride_s"], offset_s=offset_s)
         detected[f"{side}_hs"] = times
         det_notes += notes
     file_hs = {k: events[k] for k in ("l_hs", "r_hs") if k in events}
     agreement = {}
     for k, ref in file_hs.items():
-        ref_in = ref[(ref >= grid[0]) & (ref <= grid[-1])]
-        pairs, _ = match_events(ref_in, detected[k], tolerance_s=0.2)
-        agreement[k] = pairs
+        agreement[k] = _agreement(ref, detected[k], grid)
     file_kind = sc.get("events_method") or meta.get("conventions", {}).get("events_from", "file")
 
+    plates = None
+    if grf is not None and S["events"] in ("auto", "force_plates"):
+        plates = _plate_events(grf, grid, filtered, detected, lengths, tilt, S, path)
+    kin_detail = f"{S['detector']} detector; segment lengths {lengths[4]:.3f} / {lengths[5]:.3f} m ({len_note})"
     n_file_r = 0 if "r_hs" not in events else events["r_hs"].size
+    n_plate_r = 0 if plates is None else _inside(plates.times("r", "hs"), grid).size
     if S["events"] == "file" and n_file_r < 2:
         raise file_error(path, "events r_hs", "at least 2 right heel strikes in the file (events='file')",
                          f"{n_file_r}")
-    if S["events"] == "file" or (S["events"] == "auto" and n_file_r >= 2):
+    if S["events"] == "force_plates" and n_plate_r < 2:
+        raise file_error(grf.path if grf is not None else path, "force plates",
+                         "at least 2 right heel strikes on the force plates within the recording "
+                         "(events='force_plates')",
+                         "no force file" if grf is None else f"{n_plate_r}")
+    if S["events"] == "force_plates" or (S["events"] == "auto" and n_plate_r >= 1):
+        hs, sources = _merge_with_plates(plates, detected["r_hs"], grid, S, kinematic=S["events"] == "auto")
+        source = (EventSource.FORCE_PLATES if all(x is EventSource.FORCE_PLATES for x in sources)
+                  else EventSource.FORCE_PLATES_AND_KINEMATIC)
+        detail = (f"{sum(x is EventSource.FORCE_PLATES for x in sources)} of {len(sources)} right heel "
+                  f"strikes from the force plates ({plates.path}, {plates.assignment.value}, "
+                  f"{plates.threshold_n:g} N threshold)"
+                  + ("" if source is EventSource.FORCE_PLATES else f", the others from the {kin_detail}"))
+    elif S["events"] == "file" or (S["events"] == "auto" and n_file_r >= 2):
         hs, source, detail = events["r_hs"], EventSource.FILE, file_kind
+        hs = np.sort(hs[(hs >= grid[0] - 1e-9) & (hs <= grid[-1] + 1e-9)])
+        sources = [source] * hs.size
     else:
         hs, source = detected["r_hs"], EventSource.KINEMATIC
-        detail = (f"{S['detector']} detector; segment lengths {lengths[4]:.3f} / {lengths[5]:.3f} m ({len_note})"
-                  + ("" if "r_hs" not in events else "; file has fewer than 2 right heel strikes"))
-    hs = np.sort(hs[(hs >= grid[0] - 1e-9) & (hs <= grid[-1] + 1e-9)])
+        detail = kin_detail + ("" if "r_hs" not in events else "; file has fewer than 2 right heel strikes")
+        if grf is not None and S["events"] == "auto":
+            detail += "; no right heel strike on the force plates"
+        hs = np.sort(hs[(hs >= grid[0] - 1e-9) & (hs <= grid[-1] + 1e-9)])
+        sources = [source] * hs.size
+    expected = _expected_error(source, S, plates, file_kind, meta, grid)
     return HeelStrikes(hs, source, detail, events, detected, file_kind, agreement, det_notes,
-                       lengths, len_note)
+                       lengths, len_note, plates, tuple(sources), expected, (float(grid[0]), float(grid[-1])))
+
+
+def _inside(t: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    return t[(t >= grid[0] - 1e-9) & (t <= grid[-1] + 1e-9)]
+
+
+def _agreement(reference: np.ndarray, detected: np.ndarray, grid: np.ndarray) -> list:
+    ref_in = reference[(reference >= grid[0]) & (reference <= grid[-1])]
+    pairs, _ = match_events(ref_in, detected, tolerance_s=0.2)
+    return pairs
+
+
+def _plate_events(grf, grid, filtered, detected, lengths, tilt, S, path) -> ForcePlateEvents:
+    lo, hi = float(grf.time_s[0]), float(grf.time_s[-1])
+    if hi <= grid[0] or lo >= grid[-1]:
+        raise file_error(grf.path, "time", f"forces on the recording's time base ({path or '<memory>'}: "
+                         f"{grid[0]:.3f}-{grid[-1]:.3f} s)", f"{lo:.3f}-{hi:.3f} s: no overlap")
+    posterior = None
+    if any(ch.side is None for ch in grf.channels):
+        posterior = {side: ankle_posterior_times(grid, filtered.angles_deg, side, segment_lengths_m=lengths,
+                                                 pelvis_tilt_deg=tilt, min_stride_s=S["min_stride_s"])
+                     for side in ("l", "r")}
+    return force_plate_events(grf, threshold_n=S["grf_threshold_n"], min_contact_s=S["grf_min_contact_s"],
+                              min_swing_s=S["grf_min_swing_s"],
+                              heel_strikes_s={k[0]: v for k, v in detected.items()}, posterior_s=posterior)
+
+
+def _merge_with_plates(plates: ForcePlateEvents, kinematic_r: np.ndarray, grid: np.ndarray, S: dict,
+                       kinematic: bool):
+    """Right heel strikes: every plate one within the recording, and (``kinematic``) every
+    kinematic one that is not within min_stride_s / 2 of a plate heel strike and does not fall
+    while the right foot is loaded on a plate."""
+    plate = _inside(plates.times("r", "hs"), grid)
+    out = [(float(t), EventSource.FORCE_PLATES) for t in plate]
+    if kinematic:
+        for t in _inside(kinematic_r, grid):
+            if plate.size and np.min(np.abs(plate - t)) <= S["min_stride_s"] / 2:
+                continue
+            if plates.loaded("r", t):
+                continue
+            out.append((float(t), EventSource.KINEMATIC))
+    out.sort(key=lambda x: x[0])
+    return np.array([t for t, _ in out]), [s for _, s in out]
+
+
+def _expected_error(source: EventSource, S: dict, plates, file_kind: str, meta: dict, grid) -> dict:
+    """What is known of the error of the heel strikes used, by source."""
+    out = {}
+    if plates is not None and source in (EventSource.FORCE_PLATES, EventSource.FORCE_PLATES_AND_KINEMATIC):
+        lat = plates.threshold_latency_ms()
+        out["force_plates"] = (
+            f"{plates.threshold_n:g} N threshold crossing interpolated between force samples at "
+            f"{plates.sample_rate_hz:.4g} Hz ({1000 / plates.sample_rate_hz:.2f} ms apart); the crossing "
+            f"comes about {'?' if lat is None else f'{lat:.1f}'} ms after first contact (median threshold / "
+            f"loading rate)")
+    if source in (EventSource.KINEMATIC, EventSource.FORCE_PLATES_AND_KINEMATIC):
+        err = HS_ERROR_MS[S["detector"]]
+        if S["detector_offset_ms"] is None:
+            out["kinematic"] = (
+                f"{S['detector']} detector with its {1000 * HS_OFFSET_S[S['detector']]:+.0f} ms correction: "
+                f"{err['mean']:+.1f} +/- {err['sd']:.1f} ms (mean +/- SD), max |error| {err['max_abs']:.1f} ms "
+                f"against {err['n']} force-plate heel strikes of {err['trials']} trials, the events the "
+                f"correction was chosen on (docs/gait_pipeline.md)")
+        else:
+            out["kinematic"] = (f"{S['detector']} detector with a correction of {S['detector_offset_ms']:+g} ms "
+                                f"given by the user: error not measured")
+    if source is EventSource.FILE:
+        conv = meta.get("conventions", {}).get("events_from", "")
+        rounding = ""
+        if conv == "flag columns" and grid.size > 1:
+            rounding = f"; flags on the nearest sample add up to +/- {500 * (grid[-1] - grid[0]) / (grid.size - 1):.1f} ms"
+        out["file"] = f"the file's own events ({file_kind}): their error is not known here{rounding}"
+    return out
 
 
 def segment_cycles(grid: np.ndarray, fs: float, filtered: Channels, hs: HeelStrikes, S: dict,
@@ -859,7 +1055,7 @@ def segment_cycles(grid: np.ndarray, fs: float, filtered: Channels, hs: HeelStri
 
     Raises
     ------
-    GaitDataError
+    TooFewCyclesError
         Fewer than ``min_cycles`` accepted cycles (every stride listed with its status).
     """
     times = hs.times_s
@@ -897,7 +1093,8 @@ def segment_cycles(grid: np.ndarray, fs: float, filtered: Channels, hs: HeelStri
                            + (f" ({c.reason})" if c.reason else "") for c in cycles) or "none"
         raise file_error(path, "cycles", f"at least {S['min_cycles']} complete accepted cycle(s) "
                          f"between right heel strikes ({hs.source.value} events)",
-                         f"{len(ok)} (right heel strikes {_fmt_times(times)}; cycles: {listed})")
+                         f"{len(ok)} (right heel strikes {_fmt_times(times)}; cycles: {listed})",
+                         cls=TooFewCyclesError)
     return Segmentation(cycles, ok, pct, shape_note)
 
 
@@ -934,23 +1131,35 @@ def _reject_by_shape(ok: list, S: dict) -> None:
                 f"{S['shape_z_limit']:g})" for j in bad)
 
 
-def ensemble_average(seg: Segmentation) -> Ensemble:
+def ensemble_average(seg: Segmentation, path=None) -> Ensemble:
     """Stage 7: ensemble mean and SD of the accepted cycles.
 
     Parameters
     ----------
     seg : Segmentation
         At least one accepted cycle.
+    path : str or None
+        For messages.
 
     Returns
     -------
     Ensemble
         Mean and SD (n, P, 6 -> P, 6) in clinical deg; period = mean accepted duration, s.
+
+    Raises
+    ------
+    GaitDataError
+        The period is outside :data:`~exo_gait_player.reference.PERIOD_RANGE_S`.
     """
     ok = seg.accepted
     stack = np.array([e.cycle_deg for e in ok])
     sd = stack.std(axis=0, ddof=1) if len(ok) >= 2 else None
     period = float(np.mean([e.duration_s for e in ok]))
+    lo, hi = PERIOD_RANGE_S
+    if not lo <= period <= hi:
+        raise file_error(path, "period", f"a mean cycle duration of {lo:g}-{hi:g} s (walking strides last "
+                         f"about 0.8-2 s)", f"{period:.4g} s over {len(ok)} cycle(s): is the time column "
+                         f"in seconds, is it walking?")
     return Ensemble(seg.percent, stack, stack.mean(axis=0), sd, period)
 
 
@@ -1023,7 +1232,9 @@ def _reference_settings(S: dict, edge: str, hs: HeelStrikes, samples: UniformSam
     out.update(edge_applied=edge, filter_passes=2, filter_design="scipy.signal.butter(output='sos') + sosfiltfilt",
                segment_lengths_m=list(hs.segment_lengths_m), segment_lengths_note=hs.segment_lengths_note,
                events_used=hs.source.value, closure="linear ramp removing the end-minus-start gap",
-               sample_rate_hz=samples.fs_hz, grid_mode=samples.grid_mode)
+               sample_rate_hz=samples.fs_hz, grid_mode=samples.grid_mode,
+               events_detail=hs.detail, events_expected_error=hs.expected_error,
+               force_plates_file=None if hs.force_plates is None else hs.force_plates.path)
     return out
 
 
