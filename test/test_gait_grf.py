@@ -49,6 +49,7 @@ def test_crossings_are_exact_on_forces_linear_between_samples(rng):
         assert c.on_s == pytest.approx(a + LAG, abs=1e-12)
         assert c.off_s == pytest.approx(b - LAG, abs=1e-12)
         assert c.peak_n == pytest.approx(PEAK) and c.loading_rate_n_s == pytest.approx(PEAK / RISE)
+        assert a - 1 / fs < c.rise_start_s <= a + 0.1 * LAG  # the last sample <= 2 N before it
     assert last.on_s == pytest.approx(3.9 + LAG, abs=1e-12) and last.off_s is None
     # a run cut by the end whose force stays low is not taken for a contact
     low = np.where(t > 3.98, 60.0, 0.0)
@@ -265,6 +266,11 @@ def test_shared_force_files_events(shared_gait):
                 assert 0.6 < c.off_s - c.on_s < 0.85
         hs = sorted((t, s) for s in "rl" for t in ev.times(s, "hs"))
         assert all(a[1] != b[1] for a, b in zip(hs, hs[1:]))
+    # the recorded forces rise slowly: 15-24 ms from 2 N to the 20 N threshold (docs)
+    rise = [1000 * (c.on_s - c.rise_start_s) for ev in (s01, raj) for c in ev.contacts if c.on_s is not None]
+    assert 15.0 < min(rise) and max(rise) < 24.0
+    assert s01.rise_to_threshold_ms() == pytest.approx(21.0, abs=0.05)
+    assert raj.rise_to_threshold_ms() == pytest.approx(20.0, abs=0.05)
     # the subject01 file starts with both feet loaded (no heel strike there) and ends loading
     assert [c.on_s is None for c in s01.contacts[:2]] == [True, True]
     # the Rajagopal CSV's own events are these plate events rounded to its 100 Hz samples
@@ -314,9 +320,9 @@ def test_detector_against_every_shared_force_plate_heel_strike(shared_gait, meth
     # the documented numbers (docs/gait_pipeline.md, events.HS_ERROR_MS) are these
     doc = HS_ERROR_MS[method]
     assert doc["n"] == e.size and doc["events"] == len({(r[0].split("/")[0], r[2]) for r in rows})
-    assert doc["mean"] == pytest.approx(e.mean(), abs=0.05)
-    assert doc["sd"] == pytest.approx(e.std(ddof=1), abs=0.05)
-    assert doc["max_abs"] == pytest.approx(np.max(np.abs(e)), abs=0.05)
+    assert doc["mean"] == pytest.approx(e.mean(), abs=0.006)
+    assert doc["sd"] == pytest.approx(e.std(ddof=1), abs=0.006)
+    assert doc["max_abs"] == pytest.approx(np.max(np.abs(e)), abs=0.006)
 
 
 @pytest.mark.parametrize("method", ["ankle_anterior", "foot_pitch"])
@@ -337,6 +343,14 @@ def test_detector_offset_is_the_trial_balanced_bias(shared_gait, method):
         assert max(loo.values()) < 14.0
     else:
         assert loo["rajagopal"] > 20.0  # foot_pitch does not transfer from subject01: why it is not the default
+    # against the force's rise start (last sample <= 2 N) the uncorrected detector is nearly unbiased
+    rise = {}
+    for _, force in TRIALS.values():
+        for c in force_plate_events(read_grf(shared_gait / force)).contacts:
+            if c.on_s is not None:
+                rise[c.on_s] = c.rise_start_s
+    e = np.array([d + 1000 * (t - rise[t]) for _, _, t, d in rows])
+    assert abs(e.mean()) < 3.0 and np.max(np.abs(e)) < 17.0
 
 
 def test_shared_trials_processed_with_force_plates(shared_gait, tmp_path):

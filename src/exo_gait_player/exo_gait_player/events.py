@@ -41,8 +41,8 @@ HS_OFFSET_S = {"foot_pitch": 0.019, "ankle_anterior": 0.021}
 #: through two IK models, the Rajagopal trial), docs/gait_pipeline.md. Checked against the
 #: shared data by test/test_gait_grf.py.
 HS_ERROR_MS = {
-    "foot_pitch": {"mean": -3.7, "sd": 8.0, "max_abs": 15.4, "n": 11, "events": 7, "trials": 2},
-    "ankle_anterior": {"mean": -1.5, "sd": 5.1, "max_abs": 10.2, "n": 11, "events": 7, "trials": 2},
+    "foot_pitch": {"mean": -3.74, "sd": 8.01, "max_abs": 15.37, "n": 11, "events": 7, "trials": 2},
+    "ankle_anterior": {"mean": -1.52, "sd": 5.05, "max_abs": 10.23, "n": 11, "events": 7, "trials": 2},
 }
 
 

@@ -145,6 +145,9 @@ class Contact:
         Largest vertical force during the contact, N.
     loading_rate_n_s : float or None
         Slope of the force at the rising crossing, N/s.
+    rise_start_s : float or None
+        The last sample before the heel strike at or below 10 % of the threshold (2 N): where
+        the force starts to rise, s (None if the file has no such sample before it).
     pairing : str or None
         How an unassigned plate's contact was given its foot (or why it was not).
     """
@@ -155,13 +158,15 @@ class Contact:
     off_s: float | None
     peak_n: float
     loading_rate_n_s: float | None = None
+    rise_start_s: float | None = None
     pairing: str | None = None
 
     def to_dict(self) -> dict:
         """JSON-able form."""
         return {"channel": self.channel, "side": None if self.side is None else self.side.value,
                 "on_s": self.on_s, "off_s": self.off_s, "peak_n": self.peak_n,
-                "loading_rate_n_s": self.loading_rate_n_s, "pairing": self.pairing}
+                "loading_rate_n_s": self.loading_rate_n_s, "rise_start_s": self.rise_start_s,
+                "pairing": self.pairing}
 
 
 @dataclass(frozen=True)
@@ -213,11 +218,12 @@ class ForcePlateEvents:
                     return True
         return False
 
-    def threshold_latency_ms(self) -> float | None:
-        """Median over the heel strikes of threshold / loading rate, ms: how long after the first
-        touch the threshold crossing fires if the force rose linearly from zero."""
-        lat = [1000.0 * self.threshold_n / c.loading_rate_n_s for c in self.contacts
-               if c.on_s is not None and c.loading_rate_n_s]
+    def rise_to_threshold_ms(self) -> float | None:
+        """Median over the heel strikes of the time from the force's rise start (the last sample
+        at or below 10 % of the threshold) to the threshold crossing, ms: how much later than the
+        first touch the threshold fires (noise on the plate shortens it)."""
+        lat = [1000.0 * (c.on_s - c.rise_start_s) for c in self.contacts
+               if c.on_s is not None and c.rise_start_s is not None]
         return float(np.median(lat)) if lat else None
 
     def to_dict(self) -> dict:
@@ -227,7 +233,7 @@ class ForcePlateEvents:
                 "sample_rate_hz": self.sample_rate_hz, "time_range_s": list(self.time_range_s),
                 "contacts": [c.to_dict() for c in self.contacts],
                 "events_s": {k: v.tolist() for k, v in self.events_s().items()},
-                "threshold_latency_ms": self.threshold_latency_ms()}
+                "rise_to_threshold_ms": self.rise_to_threshold_ms()}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -565,8 +571,12 @@ def threshold_contacts(time_s, force_n, *, threshold_n: float = 20.0, min_contac
                 continue
         elif peak < edge_peak_factor * threshold_n:
             continue
-        rate = None if on is None else float((f[a] - f[a - 1]) / (t[a] - t[a - 1]))
-        out.append(Contact(channel, side, on, off, peak, rate))
+        rate = rise = None
+        if on is not None:
+            rate = float((f[a] - f[a - 1]) / (t[a] - t[a - 1]))
+            low = np.flatnonzero(f[:a] <= 0.1 * threshold_n)
+            rise = float(t[low[-1]]) if low.size else None
+        out.append(Contact(channel, side, on, off, peak, rate, rise))
     return out
 
 

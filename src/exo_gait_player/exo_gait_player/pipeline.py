@@ -999,18 +999,18 @@ def _expected_error(source: EventSource, S: dict, plates, file_kind: str, meta: 
     """What is known of the error of the heel strikes used, by source."""
     out = {}
     if plates is not None and source in (EventSource.FORCE_PLATES, EventSource.FORCE_PLATES_AND_KINEMATIC):
-        lat = plates.threshold_latency_ms()
+        lat = plates.rise_to_threshold_ms()
         out["force_plates"] = (
             f"{plates.threshold_n:g} N threshold crossing interpolated between force samples at "
-            f"{plates.sample_rate_hz:.4g} Hz ({1000 / plates.sample_rate_hz:.2f} ms apart); the crossing "
-            f"comes about {'?' if lat is None else f'{lat:.1f}'} ms after first contact (median threshold / "
-            f"loading rate)")
+            f"{plates.sample_rate_hz:.4g} Hz ({1000 / plates.sample_rate_hz:.2f} ms apart); it comes a median "
+            f"{'(unknown)' if lat is None else f'{lat:.1f}'} ms after the force starts to rise "
+            f"(from {0.1 * plates.threshold_n:g} N), i.e. after first contact")
     if source in (EventSource.KINEMATIC, EventSource.FORCE_PLATES_AND_KINEMATIC):
         err = HS_ERROR_MS[S["detector"]]
         if S["detector_offset_ms"] is None:
             out["kinematic"] = (
                 f"{S['detector']} detector with its {1000 * HS_OFFSET_S[S['detector']]:+.0f} ms correction: "
-                f"{err['mean']:+.1f} +/- {err['sd']:.1f} ms (mean +/- SD), max |error| {err['max_abs']:.1f} ms "
+                f"{err['mean']:+.2f} +/- {err['sd']:.2f} ms (mean +/- SD), max |error| {err['max_abs']:.2f} ms "
                 f"against {err['n']} force-plate heel strikes of {err['trials']} trials, the events the "
                 f"correction was chosen on (docs/gait_pipeline.md)")
         else:
