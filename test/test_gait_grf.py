@@ -392,3 +392,17 @@ def test_synthetic_csv_with_force_file(tmp_path, walk):
     ref, rep = process_recording(csv, grf=mot, events="force_plates")
     assert ref.period == pytest.approx(r[2] - r[1], abs=1e-9)
     assert rep.events["force_plates"]["events_s"]["l_hs"] == []
+
+
+def test_c3d_plates_nobody_stepped_on(tmp_path, walk):
+    """A recording's own plates without a contact give no events (the file's are used); the
+    same plates given explicitly as a force file are rejected as not showing a foot."""
+    p = tmp_path / "empty_plates.c3d"
+    write_c3d(p, walk, plates=[np.zeros(walk.n_samples * 10)])
+    _, rep = process_recording(p)
+    assert rep.events["used"] == "file" and rep.events["force_plates"]["contacts"] == []
+    assert rep.events["used_detail"].endswith("; no right heel strike on the force plates")
+    with pytest.raises(GaitDataError, match=r"empty_plates.c3d: vertical force: expected forces in newtons "
+                                            r"with a largest vertical force of 100-20000 N .*, got a largest "
+                                            r"vertical force of 0 over plate 1"):
+        process_recording(p, grf=p)

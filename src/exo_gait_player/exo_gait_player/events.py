@@ -1,20 +1,24 @@
-"""Heel strikes from the kinematics, and their agreement with the file's events.
+"""Heel strikes from the kinematics, and their agreement with reference events.
 
-Detector (``method="foot_pitch"``, default):
+Detector (``method="ankle_anterior"``, default):
 
 1. **Stride candidates** -- the ankle's most anterior position relative to the hip (Zeni et al.
    2008 use heel minus sacrum marker; here the ankle, through the model's forward kinematics):
    the model angles of :func:`exo_dynamics.joints.clinical_deg_to_model` (hip = absolute thigh
    angle when the pelvis tilt is known) go through :func:`exo_dynamics.kinematics.joint_positions`
    with the subject's segment lengths; each local maximum of the ankle's forward position
-   relative to the hip (at most one per ``min_stride_s``, prominent) is one candidate.
-2. **Refinement** -- the maximum of the foot segment's pitch (ankle-to-toe angle)
-   (toes highest, just before the foot rolls down onto the ground) within -60 / +100 ms of the
-   candidate. ``method="ankle_anterior"`` stops at step 1.
+   relative to the hip (at most one per ``min_stride_s``, prominent) is one heel strike. The
+   signal is padded with its minimum, so that a stride cut by an end of the file counts.
+2. ``method="foot_pitch"`` refines each candidate to the maximum of the foot segment's pitch
+   (ankle-to-toe angle, toes highest) within -60 / +100 ms of it.
 
 Both are located to a fraction of a sample by a parabola through the three samples around the
-maximum. On the shared files with marker- or force-plate-based events, the two detectors agree
-with them as documented in ``docs/gait_pipeline.md`` (measured, not assumed).
+maximum, and then shifted by a constant (:data:`HS_OFFSET_S`): uncorrected, both fire early
+against the 20 N force-plate heel strikes of the shared trials (by 22.5 / 22.7 ms on average).
+The offset is minus that mean error with each of the two trials weighted equally, so the
+corrected errors (:data:`HS_ERROR_MS`) are in-sample; docs/gait_pipeline.md gives every event,
+the leave-one-trial-out check and the caveat (the bias is mostly the time those force records
+take to rise to 20 N).
 """
 
 from __future__ import annotations

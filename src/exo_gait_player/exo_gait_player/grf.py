@@ -332,14 +332,14 @@ def _signed(path, name: str, f: np.ndarray) -> tuple:
     return f, 1.0
 
 
-def _check_forces(path, t: np.ndarray, channels) -> None:
+def _check_forces(path, t: np.ndarray, channels, require_contact: bool = True) -> None:
     rate = (t.size - 1) / (t[-1] - t[0])
     if rate < MIN_RATE_HZ:
         raise file_error(path, "sample rate", f"force samples at {MIN_RATE_HZ:g} Hz or more "
                          f"(plates record at 100-2000 Hz)", f"{rate:.4g} Hz")
     peak = max(float(np.max(c.vertical_n)) for c in channels)
     lo, hi = FORCE_RANGE_N
-    if not lo <= peak <= hi:
+    if peak > hi or (require_contact and peak < lo):
         raise file_error(path, "vertical force", f"forces in newtons with a largest vertical force of "
                          f"{lo:g}-{hi:g} N (a stance foot carries about body weight)",
                          f"a largest vertical force of {peak:.4g} over "
@@ -444,7 +444,7 @@ def read_grf_mot(path, xml=None) -> GroundReactionForces:
     return GroundReactionForces(t, tuple(channels), assignment, str(path), meta)
 
 
-def read_grf_c3d(path, *, vertical_axis: int = 2) -> GroundReactionForces:
+def read_grf_c3d(path, *, vertical_axis: int = 2, require_contact: bool = True) -> GroundReactionForces:
     """Vertical forces of every force platform of a C3D file (``ezc3d``'s platform filter).
 
     Parameters
@@ -452,6 +452,9 @@ def read_grf_c3d(path, *, vertical_axis: int = 2) -> GroundReactionForces:
     path : str or Path
     vertical_axis : int
         Lab axis (0, 1, 2) pointing up.
+    require_contact : bool
+        Reject platforms on which nothing reaches 100 N (False: accept them; they then give no
+        events, as when a recording's own plates were not stepped on).
 
     Returns
     -------
@@ -487,7 +490,7 @@ def read_grf_c3d(path, *, vertical_axis: int = 2) -> GroundReactionForces:
         channels.append(ForceChannel(f"plate {k + 1}", f, None, (f"FORCE_PLATFORM {k + 1} axis {vertical_axis}",), sign))
     n = channels[0].vertical_n.size
     t = check_time(first / point_rate + np.arange(n) / analog_rate, path, "analog frames")
-    _check_forces(path, t, channels)
+    _check_forces(path, t, channels, require_contact)
     meta = {"reader": "c3d force platforms (ezc3d)", "file": str(path), "vertical_axis": vertical_axis,
             "analog_rate_hz": analog_rate, "signs": {c.name: c.sign for c in channels}}
     return GroundReactionForces(t, tuple(channels), FootAssignment.KINEMATIC_PAIRING, str(path), meta)

@@ -51,7 +51,7 @@ from .recording import GaitRecording
 from .reference import PERIOD_RANGE_S, GaitReference, check_period
 
 __all__ = [
-    "process_recording", "process", "ProcessingReport", "DEFAULTS", "CycleStatus", "EventSource",
+    "process_recording", "process", "ProcessingReport", "DEFAULTS", "EVENT_CHOICES", "CycleStatus", "EventSource",
     "Cycle", "TimeBase", "UniformSamples", "Channels", "HeelStrikes", "Segmentation", "Ensemble",
     "FourierFit", "PelvisFit", "time_in_seconds", "to_uniform_grid", "fill_channel_gaps",
     "lowpass_channels", "find_heel_strikes", "segment_cycles", "ensemble_average", "fit_mean_cycle",
@@ -569,7 +569,7 @@ def process_recording(path, *, reader_options: dict | None = None, grf=None, grf
         grf = read_grf(grf, xml=grf_xml)
     elif (grf is None and rec.metadata.get("reader") == "c3d" and rec.metadata.get("force_platforms", 0)
           and options.get("events", DEFAULTS["events"]) in ("auto", "force_plates")):
-        grf = read_grf_c3d(path)
+        grf = read_grf_c3d(path, require_contact=False)  # plates nobody stepped on give no events
     return process(rec, grf=grf, **options)
 
 
@@ -938,12 +938,14 @@ def find_heel_strikes(rec: GaitRecording, grid: np.ndarray, filtered: Channels, 
                   + ("" if source is EventSource.FORCE_PLATES else f", the others from the {kin_detail}"))
     elif S["events"] == "file" or (S["events"] == "auto" and n_file_r >= 2):
         hs, source, detail = events["r_hs"], EventSource.FILE, file_kind
+        if plates is not None:
+            detail += "; no right heel strike on the force plates"
         hs = np.sort(hs[(hs >= grid[0] - 1e-9) & (hs <= grid[-1] + 1e-9)])
         sources = [source] * hs.size
     else:
         hs, source = detected["r_hs"], EventSource.KINEMATIC
         detail = kin_detail + ("" if "r_hs" not in events else "; file has fewer than 2 right heel strikes")
-        if grf is not None and S["events"] == "auto":
+        if plates is not None:
             detail += "; no right heel strike on the force plates"
         hs = np.sort(hs[(hs >= grid[0] - 1e-9) & (hs <= grid[-1] + 1e-9)])
         sources = [source] * hs.size
