@@ -11,7 +11,7 @@ from exo_gait_player.errors import ConfigFileError, GaitDataError
 from exo_gait_player.readers import (ColumnSpec, OPENSIM_COORDINATES, read_c3d, read_csv, read_mot,
                                      read_recording, write_csv)
 from exo_gait_player.synthetic import synthetic_recording
-from gait_files import write_c3d
+from gait_files import write_c3d, write_storage
 
 
 @pytest.fixture(scope="module")
@@ -114,13 +114,7 @@ def _write_mot(path, rec, *, knee_factor, in_degrees=True, labels=None, tilt=Tru
     cols = [rec.time_s, *(a if in_degrees else np.radians(a)).T, rec.pelvis_x_m, rec.pelvis_y_m]
     if tilt:
         cols.append(np.full(rec.n_samples, 10.0 if in_degrees else np.radians(10.0)))
-    data = np.column_stack(cols)
-    with open(path, "w") as f:
-        f.write(f"Coordinates\nversion=1\nnRows={data.shape[0]}\nnColumns={data.shape[1]}\n"
-                f"inDegrees={'yes' if in_degrees else 'no'}\nendheader\n")
-        f.write("\t".join(labels) + "\n")
-        for row in data:
-            f.write("\t".join(f"{v:.8f}" for v in row) + "\n")
+    write_storage(path, labels, cols, name="Coordinates", in_degrees="yes" if in_degrees else "no")
 
 
 @pytest.mark.parametrize("knee_factor,expected_sign", [(-1, -1.0), (1, 1.0)])

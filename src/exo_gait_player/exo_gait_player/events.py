@@ -33,7 +33,7 @@ from .errors import ParameterError
 __all__ = ["DETECTORS", "DEFAULT_HEIGHT_M", "HS_OFFSET_S", "HS_ERROR_MS", "leg_kinematics", "detect_heel_strikes",
            "ankle_posterior_times", "match_events", "segment_lengths"]
 
-DETECTORS = ("foot_pitch", "ankle_anterior")
+DETECTORS = ("ankle_anterior", "foot_pitch")
 #: Default body height when neither a subject nor a height is known, m.
 DEFAULT_HEIGHT_M = 1.75
 #: Constant added to each detector's landmark time, s: minus its mean error against the
@@ -162,7 +162,7 @@ def _stride_extrema(x, dt: float, min_stride_s: float, prominence_fraction: floa
     return peaks[(peaks > 0) & (peaks < x.size - 1)]
 
 
-def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "foot_pitch",
+def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "ankle_anterior",
                         segment_lengths_m, pelvis_tilt_deg=None,
                         min_stride_s: float = 0.5, window_s=(-0.06, 0.10), offset_s=None):
     """Heel-strike times of one leg, from (filtered) joint angles.
@@ -174,7 +174,8 @@ def detect_heel_strikes(time_s, angles_deg, side: str, *, method: str = "foot_pi
     angles_deg : ndarray, shape (N, 6)
         Filtered clinical angles, degrees.
     side : {"l", "r"}
-    method : {"foot_pitch", "ankle_anterior"}
+    method : {"ankle_anterior", "foot_pitch"}
+        See the module docstring.
     segment_lengths_m : sequence of 7 float
         Model segment lengths, m (:func:`segment_lengths`).
     pelvis_tilt_deg : ndarray, shape (N,), optional
