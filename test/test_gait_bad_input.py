@@ -3,18 +3,20 @@ the field and the expected form, with exit status 2 (1 for a bad option), never 
 
 Every case goes through the command line, ``exo-gait process`` (``cli.main``), as a user would."""
 
+import json
 import os
+import re
 import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from exo_dynamics.joints import JOINT_NAMES
 from exo_gait_player.cli import main
 from exo_gait_player.default import default_reference
 from exo_gait_player.errors import GaitDataError, ParameterError
-from exo_gait_player.pipeline import process
+import exo_gait_player.pipeline as pipeline
+from exo_gait_player.pipeline import process, process_recording
 from exo_gait_player.readers import write_csv
 from exo_gait_player.reference import GaitReference
 from exo_gait_player.synthetic import synthetic_recording
@@ -168,10 +170,9 @@ def test_bad_input_is_one_line_naming_file_and_expected_form(case, tmp_path, wal
     path, extra, regex = _make(case, tmp_path, walk, rng)
     line = _one_line(capsys, ["process", str(path), "--out", str(tmp_path / "ref.json"), *extra])
     assert line.startswith("exo-gait: rejected: ")
-    assert __import__("re").fullmatch(r"exo-gait: rejected: .*" + regex + r".*", line), line
+    assert re.fullmatch(r"exo-gait: rejected: .*" + regex + r".*", line), line
     assert not (tmp_path / "ref.json").exists()
     # the library raises the package's error type, which callers catch (ExoError family)
-    from exo_gait_player.pipeline import process_recording
     grf = extra[extra.index("--grf") + 1] if "--grf" in extra else None
     xml = extra[extra.index("--grf-xml") + 1] if "--grf-xml" in extra else None
     opts = {"cutoff_hz": 0.3, "n_harmonics": 2} if case == "period_too_long" else {}
@@ -223,10 +224,9 @@ def test_output_paths_are_checked_before_processing(case, tmp_path, walk, capsys
     good = write_csv(walk, tmp_path / "trial.csv")
     argv, regex = _outputs(case, tmp_path, good)
     calls = []
-    import exo_gait_player.pipeline as pipeline
     monkeypatch.setattr(pipeline, "read_recording", lambda *a, **k: calls.append(a) or pytest.fail("processed"))
     line = _one_line(capsys, ["process", str(good), *argv])
-    assert __import__("re").fullmatch(r"exo-gait: rejected: .*" + regex + r".*", line), line
+    assert re.fullmatch(r"exo-gait: rejected: .*" + regex + r".*", line), line
     assert calls == []
     assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["trial.csv", "trial.json"]
 
@@ -247,7 +247,7 @@ def test_default_command_checks_its_outputs(tmp_path, capsys):
 def test_bad_options_are_one_line(argv, regex, tmp_path, walk, capsys):
     good = write_csv(walk, tmp_path / "trial.csv")
     line = _one_line(capsys, ["process", str(good), "--out", str(tmp_path / "r.json"), *argv], code=1)
-    assert __import__("re").fullmatch(regex, line), line
+    assert re.fullmatch(regex, line), line
 
 
 # ------------------------------------------------------------------ plausibility in the library
@@ -270,7 +270,6 @@ def test_reference_period_outside_0_3_to_5_s(tmp_path, period):
     d = ref.to_dict()
     d["period_s"] = period if np.isfinite(period) else 1e400
     p = tmp_path / "ref.json"
-    import json
     p.write_text(json.dumps(d).replace("Infinity", "1e400"))
     with pytest.raises(GaitDataError, match=r"ref.json: period: expected a gait cycle duration of 0.3-5 s"):
         GaitReference.load(p)

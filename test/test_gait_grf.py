@@ -2,7 +2,6 @@
 pipeline's use of them, and the kinematic detector measured against every shared plate event."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -406,3 +405,18 @@ def test_c3d_plates_nobody_stepped_on(tmp_path, walk):
                                             r"with a largest vertical force of 100-20000 N .*, got a largest "
                                             r"vertical force of 0 over plate 1"):
         process_recording(p, grf=p)
+
+
+def test_every_reference_says_which_events_and_their_expected_error(walk):
+    for rec, opts, used, key, text in [
+        (walk, {}, "file", "file", "the file's own events (EVENT group"),
+        (walk.with_changes(events_s={}), {}, "kinematic", "kinematic", "ankle_anterior detector with its +21 ms"),
+        (walk.with_changes(events_s={}), {"detector_offset_ms": 0.0}, "kinematic", "kinematic", "given by the user"),
+        (synthetic_recording(default_reference(1.2), n_cycles=1.0, fs=100.0, t0=0.0, with_events=False),
+         {"one_cycle": True}, "file", "file", "one-cycle file"),
+    ]:
+        rec = rec.with_changes(metadata={**rec.metadata, "conventions": {"events_from": "EVENT group"}})
+        ref, rep = process(rec, **opts)
+        assert ref.settings["events_used"] == rep.events["used"] == used
+        assert list(ref.settings["events_expected_error"]) == [key]
+        assert text in ref.settings["events_expected_error"][key], ref.settings["events_expected_error"]

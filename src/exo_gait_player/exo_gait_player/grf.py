@@ -408,7 +408,7 @@ def read_grf_mot(path, xml=None) -> GroundReactionForces:
         for side in (Side.RIGHT, Side.LEFT):
             if side not in by_side:
                 continue
-            names, cols = zip(*by_side[side])
+            cols = tuple(c for _, c in by_side[side])
             f, sign = _signed(path, "+".join(cols), sum(data[:, col[c]] for c in cols))
             channels.append(ForceChannel("right" if side is Side.RIGHT else "left", f, side, cols, sign))
         assignment = FootAssignment.EXTERNAL_LOADS

@@ -1023,7 +1023,11 @@ def _expected_error(source: EventSource, S: dict, plates, file_kind: str, meta: 
         rounding = ""
         if conv == "flag columns" and grid.size > 1:
             rounding = f"; flags on the nearest sample add up to +/- {500 * (grid[-1] - grid[0]) / (grid.size - 1):.1f} ms"
-        out["file"] = f"the file's own events ({file_kind}): their error is not known here{rounding}"
+        if "one_cycle" in meta:
+            out["file"] = ("one-cycle file (one_cycle=True): its two ends are taken as the right heel strikes; "
+                           "their error is not known here")
+        else:
+            out["file"] = f"the file's own events ({file_kind}): their error is not known here{rounding}"
     return out
 
 
