@@ -13,9 +13,10 @@ time is the state with exactly that stamp (lock-step runs) or, when stamps diffe
 runs, other recorders), the linear interpolation between the two states around it, if they are
 at most ``max_gap_s`` apart; otherwise the sample is a gap and is reported. The torque at a grid
 time t is the torque applied from t on: our plant's ``effort`` is the torque held over the
-control period that *ended* at the stamp (settings ``effort_convention``), so it is read from the
-state stamped t + 1/control_rate; for a bag without that convention the effort at t is used
-(``effort_lag_s`` overrides). Metrics are then those of :mod:`exo_sim.metrics`, per cycle.
+control period that *ended* at the stamp (settings ``effort_convention``, an
+:class:`exo_sim.protocol.EffortConvention` value; older bags carry an English sentence, also
+read), so it is read from the state stamped t + 1/control_rate; for a bag without a known
+convention the effort at t is used (``effort_lag_s`` overrides). Metrics are then those of :mod:`exo_sim.metrics`, per cycle.
 
 Damaged input (missing topics, gaps, a truncated file, unknown types, no matching streams)
 never raises: what is missing goes into ``problems`` and whatever can be analysed is.
@@ -33,7 +34,31 @@ import numpy as np
 from exo_dynamics.errors import ExoError
 from exo_dynamics.joints import JOINT_NAMES, model_rate_to_clinical_deg, model_to_clinical_deg
 
+from exo_sim.experiment import TrialRow
 from exo_sim.metrics import trial_metrics
+from exo_sim.protocol import EffortConvention
+
+
+@dataclass(frozen=True)
+class CycleRow(TrialRow):
+    """One gait cycle of a bag: a :class:`~exo_sim.experiment.TrialRow` (``trial`` = the cycle)
+    plus where it comes from and how complete it is."""
+
+    bag: str = ""
+    cycle: int = 0
+    samples: int = 0
+    coverage: float = 0.0
+    safe_torque_samples: int = 0
+
+    def to_dict(self) -> dict:
+        head = self._head()
+        out = {"bag": self.bag, **{k: head[k] for k in ("condition", "subject", "speed_m_s",
+                                                        "trajectory", "period_s", "controller",
+                                                        "mode", "hold", "control_rate_hz", "trial")},
+               "cycle": self.cycle, "seed": self.seed, "samples": self.samples,
+               "coverage": self.coverage, "safe_torque_samples": self.safe_torque_samples}
+        out.update(self._tail())
+        return out
 
 
 @dataclass(frozen=True)
@@ -200,8 +225,8 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
 
     Returns
     -------
-    rows : list of dict
-        One per (complete or partial) cycle, keys as the offline runner's rows plus ``bag``,
+    rows : list of CycleRow
+        One per (complete or partial) cycle: the offline runner's row type plus ``bag``,
         ``cycle``, ``samples``, ``coverage``, ``safe_torque_samples``. A cycle during which the run
         diverged has its metrics set to None, as the offline runner does.
     traces : dict
@@ -245,8 +270,8 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
         float(np.median(np.diff(st))) if len(st) > 1 else 1e6)
     if effort_lag_s is not None:
         lag_ns = int(round(effort_lag_s * 1e9))
-    elif "ending at the stamp" in str(s.get("effort_convention", "")):
-        lag_ns = int(round(period_ns))
+    elif (conv := EffortConvention.from_stored(s.get("effort_convention"))) is not None:
+        lag_ns = int(round(conv.lag_s(period_ns * 1e-9) * 1e9))
     else:
         lag_ns = 0
         problems.append("effort convention unknown (no settings or start event): the torque at t is "
@@ -328,16 +353,16 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
             active = [lc for ns, lc in law_changes if ns <= start_ns] or [law_changes[0][1]]
             during = {lc for ns, lc in law_changes if start_ns < ns < start_ns + T * 1e9}
             law = active[-1] if not during else "->".join(dict.fromkeys([active[-1], *during]))
-        metrics = met.row(0)
-        if diverged:  # as the offline runner: a diverged trial has no metrics
-            metrics = {k: None for k in metrics}
-        rows.append({"bag": str(run.path), "condition": condition, "subject": subject, "speed_m_s": speed,
-                     "trajectory": s.get("trajectory"), "period_s": T, "controller": law,
-                     "mode": mode_label, "hold": "sampled" if mode == "lockstep" else mode,
-                     "control_rate_hz": rate, "trial": c, "cycle": c, "seed": s.get("seed"),
-                     "samples": int(sel.size), "coverage": coverage, "safe_torque_samples": n_safe,
-                     "diverged": bool(diverged), "diverged_at_s": diverged_at if diverged else None,
-                     **metrics})
+        rows.append(CycleRow(
+            condition=condition, subject=subject, trajectory=s.get("trajectory"), speed_m_s=speed,
+            period_s=T, controller=law, mode=mode_label,
+            hold="sampled" if mode == "lockstep" else mode, control_rate_hz=rate, trial=c,
+            seed=s.get("seed"), diverged=bool(diverged),
+            diverged_at_s=diverged_at if diverged else None,
+            # as the offline runner: a diverged cycle has no metrics
+            metrics=None if diverged else met.row(0),
+            bag=str(run.path), cycle=c, samples=int(sel.size), coverage=coverage,
+            safe_torque_samples=n_safe))
         if c == 0:
             traces[(condition, law, mode_label)] = {
                 "t": t_c, "q_deg": model_to_clinical_deg(q_at[sel]),
@@ -364,7 +389,6 @@ def analyze_bags(paths, topics: Topics = Topics(), **options):
         rows += r
         traces.update(tr)
         problems[str(p)] = run.problems
-    from exo_sim.experiment import add_improvement
+    from exo_sim.experiment import paired_improvements
 
-    add_improvement(rows)
-    return rows, traces, problems
+    return paired_improvements(rows), traces, problems

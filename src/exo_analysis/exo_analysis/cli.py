@@ -66,9 +66,9 @@ def main(argv: list[str] | None = None) -> int:
         (out / "table6.md").write_text(report.table6_markdown(summaries))
         (out / "table7.md").write_text(report.table7_markdown(summaries))
         if not args.no_figures:
-            for mode in dict.fromkeys(s["mode"] for s in summaries):
+            for mode in dict.fromkeys(s.mode for s in summaries):
                 tag = mode.replace("@", "_").replace(".", "_")
-                for ci, cond in enumerate(dict.fromkeys(s["condition"] for s in summaries)):
+                for ci, cond in enumerate(dict.fromkeys(s.condition for s in summaries)):
                     files.append(report.figure_tracking(traces, cond, mode, out / f"tracking_{ci}_{tag}.png"))
                     files.append(report.figure_error_cycle(traces, cond, mode, out / f"error_cycle_{ci}_{tag}.png"))
                 files.append(report.figure_joint_bars(summaries, mode, out / f"joint_bars_{tag}.png"))

@@ -221,3 +221,39 @@ def sample_reference(reference, rate_hz: float, t_end: float, *, t_start: float 
 def sample_times(start_ns: int, dt_ns: int, n: int) -> np.ndarray:
     """t_k = (start_ns + k dt_ns) * 1e-9, k = 0..n-1: the player's sample times, s."""
     return (int(start_ns) + np.arange(int(n), dtype=np.int64) * int(dt_ns)) * 1e-9
+
+
+class StreamedReference:
+    """t -> :func:`evaluate` (samples, t, mode), for one or many rows: the controller's view.
+
+    ``samples`` may hold several references side by side (shape (K, C, 6)); ``index`` (N,) then
+    picks, for each of N rows, its reference's column, so the result is (N, 6). The last time
+    asked is memoised (a loop asks several times per step); the returned arrays must not be
+    modified.
+
+    Parameters
+    ----------
+    samples : Samples
+    mode : ReferenceMode
+        A sampled mode (hermite, hold, fd).
+    index : array_like of int, (N,), optional
+        Column of ``samples`` for each row; None returns the samples' own shape.
+    """
+
+    def __init__(self, samples: Samples, mode: ReferenceMode, index=None):
+        self.samples = samples
+        self.mode = ReferenceMode.parse(mode)
+        if not self.mode.sampled:
+            raise ParameterError(f"reference_mode: expected a sampled mode "
+                                 f"({[m.value for m in ReferenceMode if m.sampled]}), got {self.mode.value!r}")
+        self.index = None if index is None else np.asarray(index, dtype=int)
+        self._memo = (None, None)
+
+    def __call__(self, t: float):
+        if self._memo[0] == t:
+            return self._memo[1]
+        vals = evaluate(self.samples, t, self.mode)
+        if self.index is not None:
+            vals = tuple(np.asarray(v)[self.index] for v in vals)
+        self._memo = (t, vals)
+        return vals

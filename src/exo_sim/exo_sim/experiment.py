@@ -1,24 +1,33 @@
 """The offline experiment: the paper's simulation study (section 3.2), vectorised across trials.
 
 A grid of conditions (subject x trajectory) x control laws x Monte Carlo trials x control modes.
-Protocol (spec section 6): one gait cycle per trial, samples every 0.01 s over [0, T); initial
-joint angles q_a(0) = q_d(0) + delta with delta uniform in [-5, 5] deg per joint (seeded; or
-given explicitly per joint), in clinical degrees (positive = more flexion / dorsiflexion);
+Protocol (spec section 6; :mod:`exo_sim.protocol`): one gait cycle per trial, samples every
+0.01 s over [0, T); initial joint angles q_a(0) = q_d(0) + delta with delta uniform in
+[-5, 5] deg per joint (seeded, :func:`exo_sim.protocol.initial_offsets_deg`; or given
+explicitly per joint), in clinical degrees (positive = more flexion / dorsiflexion);
 qd_a(0) = qd_d(0); the pelvis held (default) or prescribed from the reference's pelvis motion.
 
 The same offsets are used for every law and mode of a condition, so comparisons (the improvement
 over PD) are paired trial by trial. All trials of all conditions of one law and mode are
 integrated in one batch (per-row subject parameters and references).
+
+Readings of the protocol (all recorded in every result, :class:`Reading`): the reference the
+controller sees (``exact``, or a stream at ``reference_rate_hz`` held, finite-differenced or
+Hermite-interpolated: :mod:`exo_control.desired`; the metrics' error is always against the exact
+reference), the metric window (:class:`exo_sim.protocol.MetricWindow`) and the sign of PD+G's
+gravity term (an audit switch). Results are typed rows (:class:`TrialRow`, :class:`Summary`)
+with ``to_dict()`` for the files.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
 
+from exo_control.desired import ReferenceMode, StreamedReference, sample_reference
 from exo_control.gains import Gains
 from exo_control.laws import LAW_NAMES, make_law
 from exo_dynamics import ExoModel
@@ -26,11 +35,13 @@ from exo_dynamics.errors import ParameterError
 from exo_dynamics.joints import JOINT_NAMES, clinical_rate_to_model, model_to_clinical_deg
 from exo_dynamics.legs import LegDynamics
 
-from .metrics import improvement_percent, trial_metrics
+from . import protocol
+from .metrics import ColumnAccess, MetricValues, improvement_percent, mean_std, trial_metrics
+from .protocol import OFFSET_RANGE_DEG, MetricSpec, MetricWindow
 from .simulate import RowPelvis, RowReferences, SimSettings, simulate
 
-#: The protocol's initial-offset half-range, deg.
-OFFSET_RANGE_DEG = 5.0
+__all__ = ["OFFSET_RANGE_DEG", "Condition", "ExperimentSpec", "ExperimentResult", "Reading",
+           "TrialRow", "Summary", "run_experiment", "paired_improvements", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -68,8 +79,57 @@ class Condition:
 
 
 @dataclass(frozen=True)
+class Reading:
+    """How the protocol was read for a result (recorded in every row and summary).
+
+    Attributes
+    ----------
+    reference_mode : ReferenceMode
+        What the controller saw: the exact reference, or the stream held / finite-differenced /
+        Hermite-interpolated (the metrics' error is always against the exact reference).
+    reference_rate_hz : float or None
+        The stream's rate (None for ``exact``).
+    metrics_from : MetricWindow
+        Where the metrics start in each cycle.
+    pd_g_gravity_sign : float
+        +1 (the law as written) or -1 (the audit of the paper's PD+G result).
+    """
+
+    reference_mode: ReferenceMode = ReferenceMode.EXACT
+    reference_rate_hz: float | None = None
+    metrics_from: MetricWindow = MetricWindow()
+    pd_g_gravity_sign: float = 1.0
+
+    @property
+    def is_default(self) -> bool:
+        return self == Reading()
+
+    @property
+    def reference_label(self) -> str:
+        """``exact`` or ``hold@100Hz``."""
+        m = self.reference_mode
+        return m.value if not m.sampled else f"{m.value}@{self.reference_rate_hz:g}Hz"
+
+    @property
+    def label(self) -> str:
+        """One line naming the reading, e.g. ``reference hold@100Hz, metrics from 0.3 s, PD+G gravity -1``."""
+        return (f"reference {self.reference_label}, metrics from {self.metrics_from.label}, "
+                f"PD+G gravity {self.pd_g_gravity_sign:+g}")
+
+    def to_dict(self) -> dict:
+        return {"reference_mode": self.reference_mode.value, "reference_rate_hz": self.reference_rate_hz,
+                "metrics_from": self.metrics_from.label,
+                "pd_g_gravity_sign": self.pd_g_gravity_sign}
+
+
+@dataclass(frozen=True)
 class ExperimentSpec:
-    """Everything that defines a run (recorded with its results)."""
+    """Everything that defines a run (recorded with its results).
+
+    ``metric_windows`` may hold several windows: every one is computed from the same
+    simulations (one row per trial and window). ``reference_rate_hz`` is the stream's rate of
+    the sampled reference modes (ignored for ``exact``).
+    """
 
     conditions: tuple[Condition, ...]
     controllers: tuple[str, ...] = LAW_NAMES
@@ -79,6 +139,10 @@ class ExperimentSpec:
     modes: tuple[SimSettings, ...] = (SimSettings("sampled", 1000.0),)
     gains: Gains = field(default_factory=Gains.default)
     pelvis: str = "held"  # held | prescribed
+    reference_mode: ReferenceMode = ReferenceMode.EXACT
+    reference_rate_hz: float = 100.0
+    metric_windows: tuple[MetricWindow, ...] = (MetricWindow(),)
+    pd_g_gravity_sign: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.conditions:
@@ -93,13 +157,32 @@ class ExperimentSpec:
                                  f"{JOINT_NAMES}, got {len(self.initial_offset_deg)}")
         if self.pelvis not in ("held", "prescribed"):
             raise ParameterError(f"pelvis: expected 'held' or 'prescribed', got {self.pelvis!r}")
+        object.__setattr__(self, "reference_mode", ReferenceMode.parse(self.reference_mode, "reference_mode"))
+        r = self.reference_rate_hz
+        if not isinstance(r, (int, float)) or isinstance(r, bool) or not math.isfinite(r) or r <= 0:
+            raise ParameterError(f"reference_rate_hz: expected a finite rate > 0 Hz, got {r!r}")
+        if self.reference_mode.sampled and abs(1e9 / r - round(1e9 / r)) > 1e-6:
+            raise ParameterError(f"reference_rate_hz: expected a rate whose period is a whole number "
+                                 f"of nanoseconds, got {r!r}")
+        if self.pd_g_gravity_sign not in (1, -1) or isinstance(self.pd_g_gravity_sign, bool):
+            raise ParameterError(f"pd_g_gravity_sign: expected +1 or -1, got {self.pd_g_gravity_sign!r}")
+        if not self.metric_windows or not all(isinstance(w, MetricWindow) for w in self.metric_windows):
+            raise ParameterError(f"metric_windows: expected one or more MetricWindow, got {self.metric_windows!r}")
+        for c in self.conditions:
+            protocol.check_period(c.period, f"condition {c.label}")
+            for w in self.metric_windows:
+                w.check(c.period, f"metrics_from (condition {c.label})")
 
     def offsets_deg(self, condition_index: int) -> np.ndarray:
         """Initial offsets of every trial of a condition, clinical deg, shape (trials, 6)."""
-        if self.initial_offset_deg is not None:
-            return np.tile(np.asarray(self.initial_offset_deg, dtype=float), (self.trials, 1))
-        rng = np.random.default_rng([self.seed, condition_index])
-        return rng.uniform(-OFFSET_RANGE_DEG, OFFSET_RANGE_DEG, size=(self.trials, 6))
+        return protocol.initial_offsets_deg(self.seed, condition_index, self.trials,
+                                            self.initial_offset_deg)
+
+    def reading(self, window: MetricWindow) -> Reading:
+        """The :class:`Reading` of results computed over ``window``."""
+        sampled = self.reference_mode.sampled
+        return Reading(self.reference_mode, float(self.reference_rate_hz) if sampled else None,
+                       window, float(self.pd_g_gravity_sign))
 
     def describe(self) -> dict:
         """The settings as plain data (JSON-serialisable)."""
@@ -114,19 +197,100 @@ class ExperimentSpec:
             "modes": [{"label": m.label, "mode": m.mode, "control_rate_hz": m.control_rate_hz,
                        "max_plant_dt_s": m.max_plant_dt, "output_dt_s": m.output_dt} for m in self.modes],
             "gains": self.gains.to_dict(), "pelvis": self.pelvis,
+            "reference_mode": self.reference_mode.value,
+            "reference_rate_hz": self.reference_rate_hz if self.reference_mode.sampled else None,
+            "metrics_from": [w.label for w in self.metric_windows],
+            "pd_g_gravity_sign": self.pd_g_gravity_sign,
+            "metrics_error_against": "the exact reference (whatever the controller saw)",
         }
+
+
+@dataclass(frozen=True)
+class TrialRow(ColumnAccess):
+    """One trial (offline) or one gait cycle (a bag) of one law: what it was and its metrics.
+
+    ``metrics`` is None for a diverged trial (never numbers). ``to_dict()`` gives the results
+    files' flat columns (``offset_<joint>_deg``, ``rmse_<joint>_deg``, ... as before).
+    """
+
+    condition: str
+    subject: str
+    trajectory: str | None
+    speed_m_s: float | None
+    period_s: float
+    controller: str
+    mode: str
+    hold: str
+    control_rate_hz: float | None
+    trial: int
+    seed: int | None
+    diverged: bool
+    diverged_at_s: float | None
+    metrics: MetricValues | None
+    offsets_deg: tuple[float, ...] | None = None
+    reading: Reading | None = None
+    improvement_vs_pd_percent: float | None = None
+
+    @property
+    def rmse_deg(self) -> float | None:
+        return None if self.metrics is None else self.metrics.rmse_deg
+
+    @property
+    def torque_rms_nm(self) -> float | None:
+        return None if self.metrics is None else self.metrics.torque_rms_nm
+
+    @property
+    def group(self) -> tuple:
+        """(condition, mode, reading): the rows a PD trial pairs with (by trial index)."""
+        return (self.condition, self.mode, self.reading)
+
+    def _head(self) -> dict:
+        return {"condition": self.condition, "subject": self.subject, "trajectory": self.trajectory,
+                "speed_m_s": self.speed_m_s, "period_s": self.period_s, "controller": self.controller,
+                "mode": self.mode, "hold": self.hold, "control_rate_hz": self.control_rate_hz,
+                "trial": self.trial, "seed": self.seed}
+
+    def _tail(self) -> dict:
+        out = {"diverged": self.diverged, "diverged_at_s": self.diverged_at_s}
+        out.update(self.metrics.to_dict() if self.metrics is not None
+                   else dict.fromkeys(MetricValues.KEYS))
+        out["improvement_vs_pd_percent"] = self.improvement_vs_pd_percent
+        if self.reading is not None:
+            out.update(self.reading.to_dict())
+        return out
+
+    def to_dict(self) -> dict:
+        out = self._head()
+        if self.offsets_deg is not None:
+            out.update({f"offset_{j}_deg": v for j, v in zip(JOINT_NAMES, self.offsets_deg)})
+        out.update(self._tail())
+        return out
 
 
 @dataclass
 class ExperimentResult:
-    """One row per trial (dicts), plus the trajectories of trial 0 of every cell for figures."""
+    """One row per trial and metric window, plus the trajectories of trial 0 of every cell."""
 
     spec: ExperimentSpec
-    rows: list[dict]
-    #: (condition label, law, mode label) -> dict(t, q_deg, q_d_deg, tau) of trial 0
+    rows: list[TrialRow]
+    #: (condition label, law, mode label) -> dict(t, q_deg, q_d_deg, tau, tau_ff, tau_fb) of trial 0
     traces: dict = field(default_factory=dict)
     wall_time_s: float = 0.0
     simulated_s: float = 0.0
+
+
+def controller_reference(spec: ExperimentSpec, duration: float):
+    """What the law sees: None (the exact reference) or a :class:`StreamedReference` over every
+    row, sampled from each condition's reference at ``spec.reference_rate_hz``."""
+    if not spec.reference_mode.sampled:
+        return None
+    per = [sample_reference(c.reference, spec.reference_rate_hz, duration) for c in spec.conditions]
+    from exo_control.desired import Samples
+
+    samples = Samples(per[0].t, np.stack([s.q for s in per], 1), np.stack([s.qd for s in per], 1),
+                      np.stack([s.qdd for s in per], 1))
+    index = np.repeat(np.arange(len(spec.conditions)), spec.trials)
+    return StreamedReference(samples, spec.reference_mode, index)
 
 
 def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | None = None
@@ -146,85 +310,173 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     q0, qd0, _ = refs(0.0)
     qa0 = q0 + clinical_rate_to_model(offsets)
     duration = max(c.period for c in conds)
+    ctrl_ref = controller_reference(spec, duration)
     jobs = [(law, mode) for mode in spec.modes for law in spec.controllers]
-    rows: list[dict] = []
+    rows: list[TrialRow] = []
     traces = {}
     simulated = 0.0
     for j, (law_name, mode) in enumerate(jobs):
-        law = make_law(law_name, controller, spec.gains)
+        law = make_law(law_name, controller, spec.gains, gravity_sign=spec.pd_g_gravity_sign)
 
         def tick(f, j=j):
             if progress:
                 progress((j + f) / len(jobs))
 
-        res = simulate(plant, law, refs, qa0, qd0, duration, mode, pelvis_acc=pelvis, progress=tick)
+        res = simulate(plant, law, refs, qa0, qd0, duration, mode, pelvis_acc=pelvis, progress=tick,
+                       controller_reference=ctrl_ref)
         simulated += duration * len(qa0)
         err = res.error_deg
         for ci, cond in enumerate(conds):
             sl = slice(ci * n, (ci + 1) * n)
             k = max(1, math.ceil(cond.period / mode.output_dt - 1e-9))
             died = res.diverged[sl] & (res.diverged_at_s[sl] < cond.period)
-            met = trial_metrics(err[sl, :k], res.tau[sl, :k], res.t[:k], cond.period)
-            for i in range(n):
-                row = {"condition": cond.label, "subject": cond.subject, "trajectory": cond.trajectory,
-                       "speed_m_s": cond.speed_m_s, "period_s": cond.period,
-                       "controller": law_name, "mode": mode.label, "hold": mode.mode,
-                       "control_rate_hz": mode.control_rate_hz if mode.mode == "sampled" else None,
-                       "trial": i, "seed": spec.seed,
-                       **{f"offset_{jn}_deg": float(offsets[ci * n + i, jj])
-                          for jj, jn in enumerate(JOINT_NAMES)},
-                       "diverged": bool(died[i]),
-                       "diverged_at_s": float(res.diverged_at_s[ci * n + i]) if died[i] else None}
-                metrics = met.row(i)
-                if died[i]:
-                    metrics = {key: None for key in metrics}
-                rows.append({**row, **metrics})
+            for window in spec.metric_windows:
+                met = trial_metrics(err[sl, :k], res.tau[sl, :k], res.t[:k], cond.period,
+                                    spec=MetricSpec(window), tau_feedback=res.tau_fb[sl, :k],
+                                    tau_feedforward=res.tau_ff[sl, :k])
+                reading = spec.reading(window)
+                for i in range(n):
+                    rows.append(TrialRow(
+                        condition=cond.label, subject=cond.subject, trajectory=cond.trajectory,
+                        speed_m_s=cond.speed_m_s, period_s=cond.period, controller=law_name,
+                        mode=mode.label, hold=mode.mode,
+                        control_rate_hz=mode.control_rate_hz if mode.mode == "sampled" else None,
+                        trial=i, seed=spec.seed,
+                        offsets_deg=tuple(float(x) for x in offsets[ci * n + i]),
+                        diverged=bool(died[i]),
+                        diverged_at_s=float(res.diverged_at_s[ci * n + i]) if died[i] else None,
+                        metrics=None if died[i] else met.row(i), reading=reading))
             traces[(cond.label, law_name, mode.label)] = {
                 "t": res.t[:k], "q_deg": model_to_clinical_deg(res.q[ci * n, :k]),
                 "q_d_deg": model_to_clinical_deg(res.q_d[ci * n, :k]), "tau": res.tau[ci * n, :k],
+                "tau_ff": res.tau_ff[ci * n, :k], "tau_fb": res.tau_fb[ci * n, :k],
                 "diverged": bool(died[0])}
-    add_improvement(rows)
+    rows = paired_improvements(rows)
     return ExperimentResult(spec=spec, rows=rows, traces=traces,
                             wall_time_s=time.perf_counter() - t_start, simulated_s=simulated)
 
 
-def add_improvement(rows: list[dict]) -> None:
-    """improvement_vs_pd_percent, paired with the PD trial of the same condition, mode, trial."""
-    pd = {(r["condition"], r["mode"], r["trial"]): r["rmse_deg"] for r in rows if r["controller"] == "pd"}
-    for r in rows:
-        base = pd.get((r["condition"], r["mode"], r["trial"]))
-        if r["controller"] == "pd" or base is None or r["rmse_deg"] is None:
-            r["improvement_vs_pd_percent"] = None
-        else:
-            r["improvement_vs_pd_percent"] = float(improvement_percent(base, r["rmse_deg"]))
+def paired_improvements(rows: Sequence[TrialRow]) -> list[TrialRow]:
+    """The rows with ``improvement_vs_pd_percent`` set: each trial against the PD trial of the
+    same condition, mode, reading and trial index (None for PD, a missing PD or a diverged side).
 
-
-def summarize(rows: Sequence[dict]) -> list[dict]:
-    """One summary per (condition, mode, controller): mean and std over trials.
-
-    ``rmse_std_deg`` is the sample standard deviation (ddof = 1) **across the Monte Carlo trials
-    of the initial perturbation**; the other entries are means across trials of the per-trial
-    values (max error = the mean of each trial's maximum). Diverged trials are counted, not
-    averaged.
+    This is the per-trial statistic; the paper's Table-6 improvement is the ratio of the mean
+    RMSEs (:attr:`Summary.improvement_vs_pd_percent`).
     """
-    from .metrics import mean_std
-
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault((r["condition"], r["mode"], r["controller"]), []).append(r)
+    pd = {(*r.group, r.trial): r.rmse_deg for r in rows if r.controller == "pd"}
     out = []
-    for (cond, mode, law), rs in groups.items():
-        ok = [r for r in rs if not r["diverged"]]
+    for r in rows:
+        base = pd.get((*r.group, r.trial))
+        value = None
+        if r.controller != "pd" and base is not None and r.rmse_deg is not None:
+            value = float(improvement_percent(base, r.rmse_deg))
+        out.append(replace(r, improvement_vs_pd_percent=value))
+    return out
 
-        def col(key):
-            return np.array([r[key] for r in ok if r[key] is not None], dtype=float)
 
+@dataclass(frozen=True)
+class Summary(ColumnAccess):
+    """One (condition, mode, reading, law): statistics over its trials.
+
+    Means are over the ``completed`` trials (``trials - diverged``); diverged trials are counted,
+    never averaged. ``rmse_std_deg`` is the sample standard deviation (ddof = 1) across the
+    Monte Carlo trials of the initial perturbation; max error, SSE and the torques are means of
+    the per-trial values.
+
+    ``improvement_vs_pd_percent`` is the paper's Table-6 definition, the ratio of the mean RMSEs
+    (RMSE_PD - RMSE_X) / RMSE_PD of the means (each over its own completed trials);
+    ``improvement_per_trial_mean_percent`` +/- ``improvement_per_trial_std_percent`` is the mean
+    (and ddof = 1 spread) of the paired per-trial ratios over ``improvement_pairs`` trials where
+    both PD and this law completed.
+    """
+
+    condition: str
+    mode: str
+    controller: str
+    subject: str
+    speed_m_s: float | None
+    trials: int
+    diverged: int
+    rmse_deg: float
+    rmse_std_deg: float
+    max_error_deg: float
+    sse_deg: float
+    torque_rms_nm: float
+    torque_rms_feedback_nm: float
+    torque_rms_feedforward_nm: float
+    rmse_joint_deg: tuple[float, ...]
+    torque_rms_joint_nm: tuple[float, ...]
+    reading: Reading | None = None
+    improvement_vs_pd_percent: float | None = None
+    improvement_per_trial_mean_percent: float | None = None
+    improvement_per_trial_std_percent: float | None = None
+    improvement_pairs: int = 0
+    pd_completed: int | None = None
+
+    @property
+    def completed(self) -> int:
+        """Trials that did not diverge: the ones every mean is over."""
+        return self.trials - self.diverged
+
+    def to_dict(self) -> dict:
+        out = {"condition": self.condition, "mode": self.mode, "controller": self.controller,
+               "trials": self.trials, "diverged": self.diverged, "completed": self.completed,
+               "subject": self.subject, "speed_m_s": self.speed_m_s,
+               "rmse_deg": self.rmse_deg, "rmse_std_deg": self.rmse_std_deg,
+               "max_error_deg": self.max_error_deg, "sse_deg": self.sse_deg,
+               "torque_rms_nm": self.torque_rms_nm, "torque_rms_feedback_nm": self.torque_rms_feedback_nm,
+               "torque_rms_feedforward_nm": self.torque_rms_feedforward_nm,
+               "improvement_vs_pd_percent": self.improvement_vs_pd_percent,
+               "improvement_definition": "ratio of the mean RMSEs (the paper's Table 6)",
+               "improvement_per_trial_mean_percent": self.improvement_per_trial_mean_percent,
+               "improvement_per_trial_std_percent": self.improvement_per_trial_std_percent,
+               "improvement_pairs": self.improvement_pairs, "pd_completed": self.pd_completed}
+        out.update({f"rmse_{j}_deg": v for j, v in zip(JOINT_NAMES, self.rmse_joint_deg)})
+        out.update({f"torque_rms_{j}_nm": v for j, v in zip(JOINT_NAMES, self.torque_rms_joint_nm)})
+        if self.reading is not None:
+            out.update(self.reading.to_dict())
+        return out
+
+
+def summarize(rows: Sequence[TrialRow]) -> list[Summary]:
+    """One :class:`Summary` per (condition, mode, reading, controller), in first-seen order."""
+    groups: dict[tuple, list[TrialRow]] = {}
+    for r in rows:
+        groups.setdefault((*r.group, r.controller), []).append(r)
+    base = {}
+    for key, rs in groups.items():
+        ok = [r.metrics for r in rs if not r.diverged and r.metrics is not None]
+
+        def col(attr, ok=ok):
+            return np.array([getattr(m, attr) for m in ok if getattr(m, attr) is not None], dtype=float)
+
+        def joint(attr, j, ok=ok):
+            return np.array([getattr(m, attr)[j] for m in ok], dtype=float)
+
+        nan = float("nan")
         rmse_mean, rmse_std = mean_std(col("rmse_deg"))
-        s = {"condition": cond, "mode": mode, "controller": law, "trials": len(rs),
-             "diverged": len(rs) - len(ok), "subject": rs[0]["subject"], "speed_m_s": rs[0]["speed_m_s"],
-             "rmse_deg": rmse_mean, "rmse_std_deg": rmse_std}
-        for key in ("max_error_deg", "sse_deg", "torque_rms_nm", "improvement_vs_pd_percent",
-                    *[f"rmse_{j}_deg" for j in JOINT_NAMES], *[f"torque_rms_{j}_nm" for j in JOINT_NAMES]):
-            s[key] = mean_std(col(key))[0] if ok else float("nan")
-        out.append(s)
+        base[key] = dict(
+            condition=rs[0].condition, mode=rs[0].mode, controller=rs[0].controller,
+            subject=rs[0].subject, speed_m_s=rs[0].speed_m_s, trials=len(rs),
+            diverged=sum(1 for r in rs if r.diverged), rmse_deg=rmse_mean, rmse_std_deg=rmse_std,
+            **{a: (mean_std(col(a))[0] if ok else nan) for a in (
+                "max_error_deg", "sse_deg", "torque_rms_nm", "torque_rms_feedback_nm",
+                "torque_rms_feedforward_nm")},
+            rmse_joint_deg=tuple(mean_std(joint("rmse_joint_deg", j))[0] if ok else nan for j in range(6)),
+            torque_rms_joint_nm=tuple(mean_std(joint("torque_rms_joint_nm", j))[0] if ok else nan
+                                      for j in range(6)),
+            reading=rs[0].reading)
+    out = []
+    for key, b in base.items():
+        pd = base.get((*key[:-1], "pd"))
+        if b["controller"] != "pd" and pd is not None:
+            per = [r.improvement_vs_pd_percent for r in groups[key] if r.improvement_vs_pd_percent is not None]
+            m, sd = mean_std(per)
+            ratio = float(improvement_percent(pd["rmse_deg"], b["rmse_deg"])) \
+                if math.isfinite(pd["rmse_deg"]) and math.isfinite(b["rmse_deg"]) else None
+            b.update(improvement_vs_pd_percent=ratio,
+                     improvement_per_trial_mean_percent=m if per else None,
+                     improvement_per_trial_std_percent=sd if per else None,
+                     improvement_pairs=len(per), pd_completed=pd["trials"] - pd["diverged"])
+        out.append(Summary(**b))
     return out

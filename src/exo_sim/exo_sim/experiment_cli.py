@@ -16,33 +16,105 @@ Examples::
     exo-experiment --trajectory walk.csv --subject my_subject.yaml --hold continuous
     exo-experiment --control-rate 100 --controller pd   # PD at 100 Hz diverges (reported)
     exo-experiment --initial-offset-deg 5 -5 2 0 0 0 --trials 1
+    exo-experiment --reference hold --metrics-from 0.3 --subject M01 --speed 1.2
+    exo-experiment --pd-g-gravity-sign -1 --controller pd pd_g   # audit of the paper's PD+G only
+    exo-experiment --audit --trials 20 --out out/fidelity --trajectory normative walk.csv
+
+Readings of the protocol (each recorded in every result): ``--reference`` is what the
+controller sees (exact: the analytic reference; hermite: the 100 Hz stream interpolated, as the
+node graph's controller; hold: q_d, qd_d, qdd_d sampled and held; fd: q_d sampled, derivatives by
+finite differences), at ``--reference-rate``; the metrics' error is always against the exact
+reference. ``--metrics-from`` starts RMSE, max error, SSE and torque RMS at X seconds (0.3) or X
+percent of the cycle (10%). ``--pd-g-gravity-sign -1`` subtracts PD+G's gravity term (a test of
+the paper's PD+G result, never a law to use). ``--audit`` runs the fidelity study of these
+readings (docs/fidelity.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from exo_control.desired import ReferenceMode
 from exo_control.gains import Gains
 from exo_control.laws import LAW_NAMES
 from exo_dynamics import ExoModel, Subject
-from exo_dynamics.errors import ExoError
+from exo_dynamics.errors import ExoError, ParameterError
 
-from . import paper
+from . import paper, protocol
 from .experiment import Condition, ExperimentSpec, run_experiment, summarize
+from .protocol import MetricWindow
 from .simulate import SimSettings
 
 DEFAULT_OUT = Path("out/experiment")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``exo-experiment: error: ...`` (exit code 2), no usage dump."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _arg(parse):
+    """An argparse ``type`` from a parser raising ExoError: the message becomes the error."""
+    def convert(text):
+        try:
+            return parse(text)
+        except ExoError as exc:
+            raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[-1]) from None
+    convert.__name__ = getattr(parse, "__name__", "value")
+    return convert
+
+
+def _rate(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"--reference-rate: expected a finite rate > 0 Hz, got {text!r}")
+    if abs(1e9 / v - round(1e9 / v)) > 1e-6:
+        raise ParameterError(f"--reference-rate: expected a rate whose period is a whole number of "
+                             f"nanoseconds (e.g. 100, 200, 1000), got {text!r}")
+    return v
+
+
+def _sign(text: str) -> float:
+    if text.strip() in ("+1", "1", "1.0", "+1.0"):
+        return 1.0
+    if text.strip() in ("-1", "-1.0"):
+        return -1.0
+    raise ParameterError(f"--pd-g-gravity-sign: expected +1 or -1, got {text!r}")
+
+
+def _reference(text: str) -> ReferenceMode:
+    return ReferenceMode.parse(text, "--reference")
+
+
+def _window(text: str) -> MetricWindow:
+    return MetricWindow.parse(text, "--metrics-from")
+
+
+def _period(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise ParameterError(f"--period: expected seconds ({protocol.PERIOD_RANGE_S[0]:g} to "
+                             f"{protocol.PERIOD_RANGE_S[1]:g}), got {text!r}") from None
+    return protocol.check_period(v, "--period")
+
+
 def _parser() -> argparse.ArgumentParser:
     doc = __doc__.split("\n\n")
-    p = argparse.ArgumentParser(prog="exo-experiment", description="\n\n".join(doc[:2]),
+    p = _Parser(prog="exo-experiment", description="\n\n".join(doc[:2]),
                                 epilog="\n\n".join(doc[2:]),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--subject", nargs="+", metavar="NAME|FILE",
@@ -55,7 +127,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", nargs="+", type=float, metavar="M_S",
                    help="walking speeds of the normative trajectory (default: the paper's speed of "
                         "each preset, else 1.2)")
-    p.add_argument("--period", type=float, metavar="S",
+    p.add_argument("--period", type=_arg(_period), metavar="S",
                    help="cycle duration of a time-normalised recording (e.g. the Schwartz files)")
     p.add_argument("--controller", nargs="+", choices=LAW_NAMES, default=list(LAW_NAMES))
     p.add_argument("--trials", type=int, default=100, help="Monte Carlo trials (default 100)")
@@ -73,6 +145,21 @@ def _parser() -> argparse.ArgumentParser:
                    help="build the controller's model from another subject (model mismatch)")
     p.add_argument("--no-exoskeleton", action="store_true", help="plant (and model) without the exo")
     p.add_argument("--gains", metavar="FILE", help="ROS parameter file with kp/kd (default config/controller.yaml)")
+    p.add_argument("--reference", type=_arg(_reference), default=ReferenceMode.EXACT,
+                   metavar="exact|hermite|hold|fd",
+                   help="the reference the controller sees (default exact; the metrics' error is "
+                        "always against the exact reference)")
+    p.add_argument("--reference-rate", type=_arg(_rate), default=100.0, metavar="HZ",
+                   help="rate of the sampled reference stream (default 100)")
+    p.add_argument("--metrics-from", type=_arg(_window), default=MetricWindow(), metavar="S|P%",
+                   help="start the metrics at S seconds (0.3) or P percent of the cycle (10%%); "
+                        "default 0 (every sample)")
+    p.add_argument("--pd-g-gravity-sign", type=_arg(_sign), default=1.0, metavar="+1|-1",
+                   help="sign of PD+G's gravity term (default +1, the law as written; -1 is an "
+                        "audit of the paper's PD+G result)")
+    p.add_argument("--audit", action="store_true",
+                   help="run the fidelity audit of the readings above (writes fidelity.md and "
+                        "fidelity.json into --out; default trajectories: normative)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
@@ -92,27 +179,42 @@ def load_trajectory(spec: str, speed: float | None, period: float | None, subjec
     if not path.exists():
         raise ExoError(f"--trajectory: expected a file or 'normative[@SPEED]', got {spec!r} "
                        f"(no such file)")
+    if path.is_dir():
+        raise ExoError(f"--trajectory: expected a file or 'normative[@SPEED]', got the folder {spec!r}")
+    try:
+        ref = _read_trajectory(path, period, subject)
+    except (UnicodeDecodeError, OSError) as exc:  # a reader that let a low-level error through
+        raise ExoError(f"--trajectory {path}: expected a readable, text-decodable gait recording or "
+                       f"reference, got {type(exc).__name__}: {_one_line(exc)}") from None
+    v = ref.settings.get("speed_m_s") if isinstance(ref.settings, dict) else None
+    protocol.check_period(ref.period, f"--trajectory {path.name}")
+    return ref, path.name, v
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _read_trajectory(path: Path, period: float | None, subject):
     if path.suffix.lower() == ".json":
         from exo_gait_player.reference import GaitReference
 
-        ref = GaitReference.load(path)
-    else:
-        from exo_gait_player.errors import GaitDataError
-        from exo_gait_player.pipeline import process_recording
+        return GaitReference.load(path)
+    from exo_gait_player.errors import GaitDataError
+    from exo_gait_player.pipeline import process_recording
 
-        opts = {"subject": subject}
-        if period is not None:
-            opts["period_s"] = period
-        try:
-            ref, _ = process_recording(path, **opts)
-        except GaitDataError as exc:
-            if "cycles:" not in str(exc):
-                raise
-            # no complete cycle between heel strikes: the file is one gait cycle (the issue's
-            # "--trajectory FILE.csv, one gait cycle"), heel strike at both ends
-            ref, _ = process_recording(path, one_cycle=True, **opts)
-    v = ref.settings.get("speed_m_s") if isinstance(ref.settings, dict) else None
-    return ref, path.name, v
+    opts = {"subject": subject}
+    if period is not None:
+        opts["period_s"] = period
+    try:
+        ref, _ = process_recording(path, **opts)
+    except GaitDataError as exc:
+        if "cycles:" not in str(exc):
+            raise
+        # no complete cycle between heel strikes: the file is one gait cycle (the issue's
+        # "--trajectory FILE.csv, one gait cycle"), heel strike at both ends
+        ref, _ = process_recording(path, one_cycle=True, **opts)
+    return ref
 
 
 def build_spec(args) -> ExperimentSpec:
@@ -145,7 +247,35 @@ def build_spec(args) -> ExperimentSpec:
     return ExperimentSpec(conditions=tuple(conditions), controllers=tuple(args.controller),
                           trials=args.trials, seed=args.seed,
                           initial_offset_deg=tuple(args.initial_offset_deg) if args.initial_offset_deg else None,
-                          modes=modes, gains=gains, pelvis=args.pelvis)
+                          modes=modes, gains=gains, pelvis=args.pelvis,
+                          reference_mode=args.reference, reference_rate_hz=args.reference_rate,
+                          metric_windows=(args.metrics_from,), pd_g_gravity_sign=args.pd_g_gravity_sign)
+
+
+def check_output_dir(out: Path) -> Path:
+    """Make sure ``out`` is (or can be made) a writable folder, before any simulation runs.
+
+    Creates it (and its parents) and writes and removes a probe file; an existing file where
+    the folder should be, a parent that is a file, or an unwritable place raise ExoError.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ExoError(f"--out: expected a folder (or a path to create one), got the existing file {str(out)!r}")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ExoError(f"--out: expected a folder path, got {str(out)!r} whose parent "
+                               f"{str(parent)!r} is a file")
+            break
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".exo_write_probe_", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ExoError(f"--out: expected a writable folder, got {str(out)!r} "
+                       f"({exc.strerror or type(exc).__name__})") from None
+    return out
 
 
 class Progress:
@@ -183,8 +313,8 @@ def write_outputs(result, summaries, out: Path, figures: bool) -> list[Path]:
     (out / "report.md").write_text(report_markdown(result, summaries, t6, t7))
     files += [out / "table6.md", out / "table7.md", out / "report.md"]
     if figures:
-        modes = list(dict.fromkeys(s["mode"] for s in summaries))
-        conds = list(dict.fromkeys(s["condition"] for s in summaries))
+        modes = list(dict.fromkeys(s.mode for s in summaries))
+        conds = list(dict.fromkeys(s.condition for s in summaries))
         for mode in modes:
             tag = mode.replace("@", "_").replace(".", "_")
             for ci, cond in enumerate(conds):
@@ -207,8 +337,14 @@ def report_markdown(result, summaries, t6: str, t7: str) -> str:
              "",
              "RMSE +/- std: mean and sample standard deviation **across the Monte Carlo trials of "
              "the initial perturbation** (uniform +/-5 deg per joint, the same offsets for every "
-             "law). Max error, SSE, torque RMS: means across trials of the per-trial values. "
-             "Improvement: RMSE reduction against PD, paired trial by trial, then averaged.", "",
+             "law). Max error, SSE, torque RMS: means across the completed trials of the per-trial "
+             "values; diverged trials are counted in the Diverged column, never averaged. "
+             "Torque RMS is split into the law's feedback and feed-forward parts (feed-forward = the "
+             "law with zero error: 0 for PD, G for PD+G, M qdd_d + C qd + G for CT). "
+             "Improvement (of means): (RMSE_PD - RMSE_X) / RMSE_PD of the mean RMSEs, the paper's "
+             "definition; improvement per trial: the mean +/- sd of the paired per-trial ratios.", "",
+             f"Reading: {spec.reading(spec.metric_windows[0]).label}; the metrics' error is against "
+             f"the exact reference.", "",
              "## Table 6 (shape of the paper's)", "", t6, "## Table 7 (per-joint RMSE, deg)", "", t7]
     lines += comparison_notes(summaries)
     return "\n".join(lines) + "\n"
@@ -217,12 +353,12 @@ def report_markdown(result, summaries, t6: str, t7: str) -> str:
 def comparison_notes(summaries) -> list[str]:
     """Measured headline numbers beside the paper's, and why they differ."""
     out = ["## Compared with the paper", ""]
-    for mode in dict.fromkeys(s["mode"] for s in summaries):
-        rs = [s for s in summaries if s["mode"] == mode]
+    for mode in dict.fromkeys(s.mode for s in summaries):
+        rs = [s for s in summaries if s.mode == mode]
 
         def mean_of(law, key):
-            v = [s[key] for s in rs if s["controller"] == law and s[key] is not None
-                 and math.isfinite(s[key])]
+            v = [getattr(s, key) for s in rs if s.controller == law and getattr(s, key) is not None
+                 and math.isfinite(getattr(s, key))]
             return float(np.mean(v)) if v else float("nan")
 
         out.append(f"- **{mode}**: mean over conditions, CT RMSE {mean_of('ct', 'rmse_deg'):.2f} deg "
@@ -262,13 +398,22 @@ WHY_DIFFERENT = """Why the numbers differ (read with the tables above):
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        spec = build_spec(args)
+        out = check_output_dir(args.out)  # before the study: a bad --out loses no results
         enabled = args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty())
+        if args.audit:
+            from . import audit
+
+            return audit.main_audit(args, out, Progress(enabled))
+        spec = build_spec(args)
         result = run_experiment(spec, progress=Progress(enabled))
         summaries = summarize(result.rows)
-        files = write_outputs(result, summaries, args.out, not args.no_figures)
+        try:
+            files = write_outputs(result, summaries, out, not args.no_figures)
+        except OSError as exc:
+            raise ExoError(f"--out: writing the results into {str(out)!r} failed: "
+                           f"{exc.strerror or type(exc).__name__}: {_one_line(exc)}") from None
     except ExoError as exc:
-        print(f"exo-experiment: error: {exc}", file=sys.stderr)
+        print(f"exo-experiment: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     from . import report
 
@@ -278,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(report.table6_markdown(summaries))
         print(f"{len(result.rows)} trials in {result.wall_time_s:.1f} s; wrote {len(files)} files "
-              f"to {args.out}/ (report.md, results.csv, figures)")
+              f"to {out}/ (report.md, results.csv, figures)")
     return 0
 
 

@@ -16,25 +16,20 @@ from exo_dynamics import ExoModel
 from exo_dynamics.errors import ParameterError, ShapeError
 from exo_dynamics.joints import COORDINATE_NAMES, TRUNK_UPRIGHT, clinical_rate_to_model
 
-from .experiment import OFFSET_RANGE_DEG
+from . import protocol
+from .protocol import EffortConvention
 from .simulate import SimSettings, out_of_bounds, rk4_step
 
-#: How the plant's JointState effort relates to its stamp (stored in bags; exo-analyze reads it).
-EFFORT_CONVENTION = "joint_states effort = torque held over the control period ending at the stamp"
+#: How the plant's JointState effort relates to its stamp (stored in bags by its value; exo-analyze
+#: reads it): the torque held over the control period that ended at the stamp.
+EFFORT_CONVENTION = EffortConvention.HELD_ENDING_AT_STAMP
 
 
 def initial_offsets_deg(seed: int, explicit=None) -> np.ndarray:
     """Offsets of one trial, clinical deg (6,): ``explicit`` if given, else trial 0 of condition 0
-    of the offline runner with the same seed (uniform in +/-5 deg), so node-graph runs and
-    offline runs start from the same state."""
-    if explicit is not None and len(explicit) > 0:
-        a = np.asarray(explicit, dtype=float)
-        if a.shape != (6,) or not np.isfinite(a).all():
-            raise ParameterError(f"initial_offset_deg: expected 6 finite values (l_hip .. r_ankle), "
-                                 f"got {list(explicit)}")
-        return a
-    rng = np.random.default_rng([int(seed), 0])
-    return rng.uniform(-OFFSET_RANGE_DEG, OFFSET_RANGE_DEG, size=(1, 6))[0]
+    of the offline runner with the same seed (:func:`exo_sim.protocol.initial_offsets_deg`), so
+    node-graph runs and offline runs start from the same state."""
+    return protocol.initial_offsets_deg(int(seed), 0, 1, explicit)[0]
 
 
 class SteppedPlant:

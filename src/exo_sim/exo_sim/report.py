@@ -1,13 +1,15 @@
 """Paper-shaped tables (Markdown), results files (CSV / JSON) and figures (PNG).
 
-Shared by the offline experiment runner and the bag analysis: both produce per-trial rows with
-the keys of :func:`exo_sim.metrics.TrialMetrics.row` plus ``condition``, ``mode``,
-``controller``, and summaries from :func:`exo_sim.experiment.summarize`.
+Shared by the offline experiment runner and the bag analysis: both produce typed per-trial rows
+(:class:`exo_sim.experiment.TrialRow`, the analysis a subclass) and summaries
+(:class:`exo_sim.experiment.Summary` from :func:`exo_sim.experiment.summarize`); files get their
+``to_dict()`` columns.
 """
 
 from __future__ import annotations
 
 import csv
+import enum
 import json
 import math
 from pathlib import Path
@@ -16,7 +18,6 @@ from typing import Sequence
 import numpy as np
 
 from exo_control.laws import DISPLAY_NAMES, LAW_NAMES
-from exo_dynamics.joints import JOINT_NAMES
 
 from . import paper
 
@@ -30,77 +31,104 @@ def _f(x, digits: int = 2) -> str:
     return f"{x:.{digits}f}"
 
 
-def _order(summaries: Sequence[dict]):
-    conds = list(dict.fromkeys(s["condition"] for s in summaries))
-    modes = list(dict.fromkeys(s["mode"] for s in summaries))
-    laws = [l for l in LAW_NAMES if any(s["controller"] == l for s in summaries)]
-    index = {(s["condition"], s["mode"], s["controller"]): s for s in summaries}
+def _order(summaries: Sequence):
+    conds = list(dict.fromkeys(s.condition for s in summaries))
+    modes = list(dict.fromkeys(s.mode for s in summaries))
+    laws = [l for l in LAW_NAMES if any(s.controller == l for s in summaries)]
+    index = {(s.condition, s.mode, s.controller): s for s in summaries}
     return conds, modes, laws, index
 
 
-def _paper_key(summary: dict):
-    key = (summary.get("subject"), summary.get("speed_m_s"))
+def _paper_key(summary):
+    key = (summary.subject, summary.speed_m_s)
     return key if key in paper.TABLE6 else None
 
 
-def table6_markdown(summaries: Sequence[dict], with_paper: bool = True) -> str:
-    """Table 6 shape: RMSE mean +/- std, max error, SSE, torque RMS, improvement, per condition.
+def _readings(summaries: Sequence) -> list[str]:
+    """The non-default readings among ``summaries``, one line each (for a table's heading)."""
+    return [r.label for r in dict.fromkeys(s.reading for s in summaries)
+            if r is not None and not r.is_default]
+
+
+def diverged_cell(s) -> str:
+    """``0/100`` style: diverged of all trials."""
+    return f"{s.diverged}/{s.trials}"
+
+
+def table6_markdown(summaries: Sequence, with_paper: bool = True) -> str:
+    """Table 6 shape: RMSE mean +/- std, max error, SSE, torque RMS (total, feedback,
+    feed-forward), improvement vs PD (the paper's ratio of mean RMSEs, and the mean +/- sd of the
+    paired per-trial ratios), and the diverged trials, per condition.
 
     With ``with_paper``, the paper's numbers for the same subject and speed follow in brackets.
+    Every mean is over the completed trials; a row with diverged trials says over how many.
     """
     conds, modes, laws, index = _order(summaries)
-    out = []
+    out = [f"Reading: {line}\n" for line in _readings(summaries)]
     for mode in modes:
         out.append(f"**{mode}**\n")
-        head = "| Subject (speed) | Method | RMSE (deg) | Max error (deg) | SSE (deg) | Torque RMS (N m) | Improvement |"
-        out += [head, "| --- | --- | --- | --- | --- | --- | --- |"]
+        head = ("| Subject (speed) | Method | RMSE (deg) | Max error (deg) | SSE (deg) | Torque RMS (N m) "
+                "| Feedback / feed-forward RMS (N m) | Improvement (of means) | Improvement per trial "
+                "(mean +/- sd) | Diverged |")
+        out += [head, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for cond in conds:
             for law in laws:
                 s = index.get((cond, mode, law))
                 if s is None:
                     continue
-                if s["diverged"] == s["trials"]:
-                    cells = [f"diverged ({s['diverged']}/{s['trials']} trials)"] + ["-"] * 4
+                if s.diverged == s.trials:
+                    cells = [f"diverged ({s.diverged}/{s.trials} trials)"] + ["-"] * 6
                 else:
-                    imp = s["improvement_vs_pd_percent"]
-                    n_ok = s["trials"] - s["diverged"]
-                    rmse = f"{_f(s['rmse_deg'])} +/- {_f(s['rmse_std_deg'])}" if n_ok > 1 else _f(s["rmse_deg"])
-                    cells = [rmse, _f(s["max_error_deg"]),
-                             _f(s["sse_deg"]), _f(s["torque_rms_nm"]),
-                             "-" if law == "pd" else f"{_f(imp, 1)} %"]
-                    if s["diverged"]:
-                        cells[0] += f" ({s['diverged']} diverged)"
+                    n_ok = s.completed
+                    rmse = f"{_f(s.rmse_deg)} +/- {_f(s.rmse_std_deg)}" if n_ok > 1 else _f(s.rmse_deg)
+                    if s.diverged:
+                        rmse += f" (mean of {n_ok} completed)"
+                    if law == "pd":
+                        imp = per = "-"
+                    else:
+                        imp = "-" if s.improvement_vs_pd_percent is None else f"{_f(s.improvement_vs_pd_percent, 1)} %"
+                        if s.pd_completed is not None and (s.pd_completed != s.trials or s.diverged):
+                            imp += f" (PD over {s.pd_completed}, {DISPLAY_NAMES[law]} over {n_ok})"
+                        per = ("-" if s.improvement_per_trial_mean_percent is None else
+                               f"{_f(s.improvement_per_trial_mean_percent, 1)} +/- "
+                               f"{_f(s.improvement_per_trial_std_percent, 1)} % ({s.improvement_pairs} pairs)")
+                    cells = [rmse, _f(s.max_error_deg), _f(s.sse_deg), _f(s.torque_rms_nm),
+                             f"{_f(s.torque_rms_feedback_nm)} / {_f(s.torque_rms_feedforward_nm)}", imp, per]
                 pk = _paper_key(s) if with_paper else None
                 if pk:
                     p = paper.TABLE6[pk][law]
-                    pc = [f"{p[0]:.2f} +/- {p[1]:.2f}", f"{p[2]:.2f}", f"{p[3]:.2f}", f"{p[4]:.2f}",
-                          "-" if p[5] is None else f"{p[5]:.1f} %"]
-                    cells = [f"{c} [{q}]" for c, q in zip(cells, pc)]
+                    pc = [f"{p[0]:.2f} +/- {p[1]:.2f}", f"{p[2]:.2f}", f"{p[3]:.2f}", f"{p[4]:.2f}", None,
+                          "-" if p[5] is None else f"{p[5]:.1f} %", None]
+                    cells = [c if q is None else f"{c} [{q}]" for c, q in zip(cells, pc)]
+                cells.append(diverged_cell(s))
                 out.append(f"| {cond} | {DISPLAY_NAMES[law]} | " + " | ".join(cells) + " |")
         out.append("")
     if with_paper:
-        out.append("Values in [brackets]: the paper's Table 6 for the same subject and speed.")
+        out.append("Values in [brackets]: the paper's Table 6 for the same subject and speed (its "
+                   "improvement is the ratio of its mean RMSEs, e.g. (4.98 - 0.31) / 4.98 = 93.8 %).")
     return "\n".join(out) + "\n"
 
 
-def table7_markdown(summaries: Sequence[dict], with_paper: bool = True) -> str:
-    """Table 7 shape: per-joint RMSE (deg) and their mean, per condition and law."""
+def table7_markdown(summaries: Sequence, with_paper: bool = True) -> str:
+    """Table 7 shape: per-joint RMSE (deg) and their mean, per condition and law (means over the
+    completed trials; the diverged ones counted in the last column)."""
     conds, modes, laws, index = _order(summaries)
-    out = []
+    out = [f"Reading: {line}\n" for line in _readings(summaries)]
     for mode in modes:
         out.append(f"**{mode}**\n")
-        out += ["| Subject (speed) | Method | " + " | ".join(JOINT_LABELS) + " | Mean |",
-                "| --- | --- |" + " --- |" * 7]
+        out += ["| Subject (speed) | Method | " + " | ".join(JOINT_LABELS) + " | Mean | Diverged |",
+                "| --- | --- |" + " --- |" * 8]
         for cond in conds:
             for law in laws:
                 s = index.get((cond, mode, law))
                 if s is None:
                     continue
-                vals = [s[f"rmse_{j}_deg"] for j in JOINT_NAMES] + [s["rmse_deg"]]
+                vals = list(s.rmse_joint_deg) + [s.rmse_deg]
                 cells = [_f(v) for v in vals]
-                key = (s.get("subject"), s.get("speed_m_s"))
+                key = (s.subject, s.speed_m_s)
                 if with_paper and key in paper.TABLE7:
                     cells = [f"{c} [{p:.2f}]" for c, p in zip(cells, paper.TABLE7[key][law])]
+                cells.append(diverged_cell(s))
                 out.append(f"| {cond} | {DISPLAY_NAMES[law]} | " + " | ".join(cells) + " |")
         out.append("")
     if with_paper:
@@ -108,9 +136,10 @@ def table7_markdown(summaries: Sequence[dict], with_paper: bool = True) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_rows(rows: Sequence[dict], out_dir: Path, stem: str = "results") -> list[Path]:
-    """``<stem>.csv`` (one row per trial) and ``<stem>.json``."""
+def write_rows(rows: Sequence, out_dir: Path, stem: str = "results") -> list[Path]:
+    """``<stem>.csv`` (one row per trial) and ``<stem>.json``, from the rows' ``to_dict()``."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    rows = [r.to_dict() if hasattr(r, "to_dict") else r for r in rows]
     keys = list(dict.fromkeys(k for r in rows for k in r))
     csv_path = out_dir / f"{stem}.csv"
     with csv_path.open("w", newline="") as f:
@@ -124,7 +153,11 @@ def write_rows(rows: Sequence[dict], out_dir: Path, stem: str = "results") -> li
 
 
 def _clean(obj):
-    """JSON-safe: NaN / inf become null, numpy scalars plain numbers."""
+    """JSON-safe: NaN / inf become null, numpy scalars plain numbers, typed rows their dicts."""
+    if hasattr(obj, "to_dict") and not isinstance(obj, type):
+        return _clean(obj.to_dict())
+    if isinstance(obj, enum.Enum):
+        return _clean(obj.value)
     if isinstance(obj, dict):
         return {k: _clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -170,7 +203,8 @@ def _bar_x(x: np.ndarray, i: int, n: int, width: float) -> np.ndarray:
 
 def _per_condition(index: dict, conds, mode: str, law: str, key: str) -> list:
     """summary[key] of each condition for one law and mode (NaN where there is none)."""
-    return [index[(c, mode, law)][key] if (c, mode, law) in index else np.nan for c in conds]
+    vals = [getattr(index[(c, mode, law)], key) if (c, mode, law) in index else None for c in conds]
+    return [np.nan if v is None else v for v in vals]
 
 
 def _per_joint_figure(traces: dict, condition: str, mode: str, path: Path, series, ylabel: str,
@@ -220,10 +254,10 @@ def figure_error_cycle(traces: dict, condition: str, mode: str, path: Path) -> P
                              f"Tracking error over the gait cycle, {condition}, {mode}", desired=False)
 
 
-def figure_joint_bars(summaries: Sequence[dict], mode: str, path: Path) -> Path:
+def figure_joint_bars(summaries: Sequence, mode: str, path: Path) -> Path:
     """Figs. 7-8 shape: per-joint RMSE and torque RMS bars of the three laws, per condition."""
     plt = _plt()
-    conds, _, laws, index = _order([s for s in summaries if s["mode"] == mode])
+    conds, _, laws, index = _order([s for s in summaries if s.mode == mode])
     fig, axes = plt.subplots(len(conds), 2, figsize=(12, 2.6 * len(conds)), squeeze=False)
     x = np.arange(6)
     w = 0.8 / max(1, len(laws))
@@ -232,8 +266,7 @@ def figure_joint_bars(summaries: Sequence[dict], mode: str, path: Path) -> Path:
             s = index.get((cond, mode, law))
             if s is None:
                 continue
-            rm = [s[f"rmse_{j}_deg"] for j in JOINT_NAMES]
-            tq = [s[f"torque_rms_{j}_nm"] for j in JOINT_NAMES]
+            rm, tq = list(s.rmse_joint_deg), list(s.torque_rms_joint_nm)
             for ax, values in ((axes[r, 0], rm), (axes[r, 1], tq)):
                 ax.bar(_bar_x(x, li, len(laws), w), values, w, color=COLOURS[law], label=DISPLAY_NAMES[law])
         axes[r, 0].set_ylabel(f"{cond}\nRMSE (deg)")
@@ -245,17 +278,17 @@ def figure_joint_bars(summaries: Sequence[dict], mode: str, path: Path) -> Path:
     return _save(fig, path, f"Per-joint RMSE and torque RMS ({mode}; mean over trials)")
 
 
-def figure_distributions(rows: Sequence[dict], mode: str, path: Path) -> Path:
+def figure_distributions(rows: Sequence, mode: str, path: Path) -> Path:
     """Fig. 9 shape: box plots of the trial RMSE per condition and law, and the pooled RMSE."""
     plt = _plt()
-    rs = [r for r in rows if r["mode"] == mode and not r["diverged"] and r["rmse_deg"] is not None]
-    conds = list(dict.fromkeys(r["condition"] for r in rs))
-    laws = [l for l in LAW_NAMES if any(r["controller"] == l for r in rs)]
+    rs = [r for r in rows if r.mode == mode and not r.diverged and r.rmse_deg is not None]
+    conds = list(dict.fromkeys(r.condition for r in rs))
+    laws = [l for l in LAW_NAMES if any(r.controller == l for r in rs)]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [3, 1]})
     pos, data, cols = [], [], []
     for ci, cond in enumerate(conds):
         for li, law in enumerate(laws):
-            data.append([r["rmse_deg"] for r in rs if r["condition"] == cond and r["controller"] == law])
+            data.append([r.rmse_deg for r in rs if r.condition == cond and r.controller == law])
             pos.append(ci * (len(laws) + 1) + li)
             cols.append(COLOURS[law])
     if data:
@@ -267,7 +300,7 @@ def figure_distributions(rows: Sequence[dict], mode: str, path: Path) -> Path:
                   rotation=20, fontsize=8)
     a1.set_ylabel("RMSE (deg)")
     a1.set_title("RMSE per trial, by condition")
-    pooled = [[r["rmse_deg"] for r in rs if r["controller"] == law] for law in laws]
+    pooled = [[r.rmse_deg for r in rs if r.controller == law] for law in laws]
     if any(pooled):
         b = a2.boxplot(pooled, patch_artist=True, sym="+")
         for patch, law in zip(b["boxes"], laws):
@@ -280,10 +313,10 @@ def figure_distributions(rows: Sequence[dict], mode: str, path: Path) -> Path:
     return _save(fig, path, f"RMSE distributions ({mode}); '+' = beyond 1.5 IQR")
 
 
-def figure_tradeoff(summaries: Sequence[dict], rows: Sequence[dict], mode: str, path: Path) -> Path:
+def figure_tradeoff(summaries: Sequence, rows: Sequence, mode: str, path: Path) -> Path:
     """Fig. 10 shape: (a) improvement over PD per condition, (b) torque RMS vs RMSE scatter."""
     plt = _plt()
-    conds, _, laws, index = _order([s for s in summaries if s["mode"] == mode])
+    conds, _, laws, index = _order([s for s in summaries if s.mode == mode])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.5))
     x = np.arange(len(conds))
     others = [l for l in laws if l != "pd"]
@@ -298,19 +331,19 @@ def figure_tradeoff(summaries: Sequence[dict], rows: Sequence[dict], mode: str, 
         a1.legend(fontsize=8)
     a1.grid(axis="y", alpha=0.3)
     for law in laws:
-        pts = [(r["torque_rms_nm"], r["rmse_deg"]) for r in rows
-               if r["mode"] == mode and r["controller"] == law and not r["diverged"] and r["rmse_deg"] is not None]
+        pts = [(r.torque_rms_nm, r.rmse_deg) for r in rows
+               if r.mode == mode and r.controller == law and not r.diverged and r.rmse_deg is not None]
         if pts:
             tx, ty = zip(*pts)
             a2.scatter(tx, ty, s=6, alpha=0.25, color=COLOURS[law])
     for c in conds:
-        line = [(index[(c, mode, l)]["torque_rms_nm"], index[(c, mode, l)]["rmse_deg"]) for l in laws
+        line = [(index[(c, mode, l)].torque_rms_nm, index[(c, mode, l)].rmse_deg) for l in laws
                 if (c, mode, l) in index]
         if line:
             lx, ly = zip(*line)
             a2.plot(lx, ly, "-", color="0.5", lw=0.8)
     for law in laws:
-        pts = [(index[(c, mode, law)]["torque_rms_nm"], index[(c, mode, law)]["rmse_deg"]) for c in conds
+        pts = [(index[(c, mode, law)].torque_rms_nm, index[(c, mode, law)].rmse_deg) for c in conds
                if (c, mode, law) in index]
         if pts:
             tx, ty = zip(*pts)
@@ -322,10 +355,10 @@ def figure_tradeoff(summaries: Sequence[dict], rows: Sequence[dict], mode: str, 
     return _save(fig, path, f"Improvement and accuracy-energy trade-off ({mode}); small dots = trials")
 
 
-def figure_overview(summaries: Sequence[dict], mode: str, path: Path) -> Path:
+def figure_overview(summaries: Sequence, mode: str, path: Path) -> Path:
     """Fig. 5 shape: mean RMSE per condition for the three laws."""
     plt = _plt()
-    conds, _, laws, index = _order([s for s in summaries if s["mode"] == mode])
+    conds, _, laws, index = _order([s for s in summaries if s.mode == mode])
     fig, ax = plt.subplots(figsize=(10, 4))
     x = np.arange(len(conds))
     w = 0.8 / max(1, len(laws))

@@ -17,6 +17,10 @@ Two ways of applying the law, both first-class and recorded in every result (``m
     with the reference at the stage time: the continuous-time closed loop, the paper's likely
     MATLAB set-up (an ODE solver with the law in the right-hand side, output every 0.01 s).
 
+The law may see another reference than the metrics (``controller_reference``): a 100 Hz stream
+of the reference held, finite-differenced or interpolated (:mod:`exo_control.desired`), while the
+recorded ``q_d`` and therefore every metric's error stay against the exact reference.
+
 Divergence (a non-finite state, an error beyond ``divergence_error_rad`` or a rate beyond
 ``divergence_rate_rad_s``) is detected after every integration step: the row is marked with the
 time, frozen at its last good state, and its metrics are reported as diverged, never as numbers.
@@ -99,9 +103,11 @@ class SimSettings:
 class SimResult:
     """Trajectories of N rows sampled at ``t`` (K samples), model units.
 
-    ``q``, ``qd``, ``tau``, ``q_d``, ``qd_d`` have shape (N, K, 6). ``tau`` is the torque applied
-    from each sample on (sampled mode: the held value computed there; continuous: the law at the
-    sampled state). Rows that diverged have ``diverged`` True, the time in ``diverged_at_s``, and
+    ``q``, ``qd``, ``tau``, ``q_d``, ``qd_d``, ``tau_ff``, ``tau_fb`` have shape (N, K, 6). ``tau``
+    is the torque applied from each sample on (sampled mode: the held value computed there;
+    continuous: the law at the sampled state); ``tau_ff`` and ``tau_fb`` its feed-forward and
+    feedback parts (:meth:`exo_control.laws.ControlLaw.parts`; NaN for a law without parts).
+    ``q_d``, ``qd_d`` are the exact reference, whatever the controller saw. Rows that diverged have ``diverged`` True, the time in ``diverged_at_s``, and
     NaN samples from that time on.
     """
 
@@ -115,6 +121,8 @@ class SimResult:
     diverged_at_s: np.ndarray
     settings: SimSettings
     info: dict = field(default_factory=dict)
+    tau_ff: np.ndarray | None = None
+    tau_fb: np.ndarray | None = None
 
     @property
     def error_deg(self) -> np.ndarray:
@@ -171,7 +179,8 @@ def _rows(x, n: int, name: str) -> np.ndarray:
 
 def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, duration: float,
              settings: SimSettings = SimSettings(), pelvis_acc: PelvisFn | None = None,
-             progress: Callable[[float], None] | None = None) -> SimResult:
+             progress: Callable[[float], None] | None = None,
+             controller_reference: ReferenceFn | None = None) -> SimResult:
     """Integrate N rows of the closed loop from t = 0 and sample every ``output_dt``.
 
     Parameters
@@ -192,6 +201,9 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
         Prescribed (x0dd, y0dd)(t); None holds the pelvis.
     progress : callable, optional
         Called with the fraction done (0..1) after each output sample.
+    controller_reference : callable, optional
+        t -> (q_d, qd_d, qdd_d) as the law sees it (e.g. a sampled stream); default
+        ``reference``. The recorded q_d, the divergence test and so every metric use ``reference``.
     """
     qa = np.array(qa0, dtype=float)
     if qa.ndim != 2 or qa.shape[1] != 6:
@@ -205,7 +217,8 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
     k_samples = max(1, math.ceil(duration / dt_out - 1e-9))
     t_out = np.arange(k_samples) * dt_out
     shape = (n, k_samples, 6)
-    out = {key: np.full(shape, np.nan) for key in ("q", "qd", "tau", "q_d", "qd_d")}
+    keys = ("q", "qd", "tau", "q_d", "qd_d", "tau_ff", "tau_fb")
+    out = {key: np.full(shape, np.nan) for key in keys}
     alive = np.ones(n, dtype=bool)
     diverged_at = np.full(n, np.nan)
     pel = pelvis_acc or (lambda t: None)
@@ -214,10 +227,27 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
         q_d, qd_d, qdd_d = reference(t)
         return _rows(q_d, n, "q_d"), _rows(qd_d, n, "qd_d"), _rows(qdd_d, n, "qdd_d")
 
+    if controller_reference is None:
+        ctrl_ref = ref
+    else:
+        def ctrl_ref(t):
+            q_d, qd_d, qdd_d = controller_reference(t)
+            return _rows(q_d, n, "q_d"), _rows(qd_d, n, "qd_d"), _rows(qdd_d, n, "qdd_d")
+
     def control(t, q, v):
-        q_d, qd_d, qdd_d = ref(t)
+        q_d, qd_d, qdd_d = ctrl_ref(t)
         p = pel(t)
         return law(q, v, q_d, qd_d, qdd_d, p), p
+
+    parts = getattr(law, "parts", None)
+
+    def control_parts(t, q, v):
+        """(tau, tau_ff, tau_fb) at a sample: the applied torque and its two parts."""
+        if parts is None:
+            tau, _ = control(t, q, v)
+            return tau, np.full_like(tau, np.nan), np.full_like(tau, np.nan)
+        q_d, qd_d, qdd_d = ctrl_ref(t)
+        return parts(q, v, q_d, qd_d, qdd_d, pel(t))
 
     def check(t, q_new, v_new, q_old, v_old):
         """Freeze rows that left the stable region; returns the states to continue from."""
@@ -233,8 +263,9 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(k_samples):
             q_d, qd_d, _ = ref(t)
-            tau_k, _ = control(t, qa, qda)
-            for key, val in (("q", qa), ("qd", qda), ("tau", tau_k), ("q_d", q_d), ("qd_d", qd_d)):
+            tau_k, ff_k, fb_k = control_parts(t, qa, qda)
+            for key, val in (("q", qa), ("qd", qda), ("tau", tau_k), ("q_d", q_d), ("qd_d", qd_d),
+                             ("tau_ff", ff_k), ("tau_fb", fb_k)):
                 out[key][alive, k] = val[alive]
             if progress:
                 progress((k + 1) / k_samples)
@@ -259,7 +290,8 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
                     qa, qda = check(t, q_new, v_new, qa, qda)
     return SimResult(t=t_out, q=out["q"], qd=out["qd"], tau=out["tau"], q_d=out["q_d"],
                      qd_d=out["qd_d"], diverged=~alive, diverged_at_s=diverged_at,
-                     settings=settings, info={"rk4_step_s": h, "rk4_steps": step})
+                     settings=settings, info={"rk4_step_s": h, "rk4_steps": step},
+                     tau_ff=out["tau_ff"], tau_fb=out["tau_fb"])
 
 
 class RowReferences:

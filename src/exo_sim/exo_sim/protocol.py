@@ -1,0 +1,234 @@
+"""The simulation protocol as typed values: initial offsets, metric definitions, effort timing.
+
+One place for what the paper's protocol (section 3.2.1; spec section 6) leaves to be chosen,
+shared by the offline runner (:mod:`.experiment`), the plant (:mod:`.plant`, and through it the
+plant node) and the bag analysis (``exo_analysis``):
+
+- :func:`initial_offsets_deg` -- the seeding rule of the initial offsets: trial i of condition c
+  with seed s is row i of ``default_rng([s, c]).uniform(-5, 5, (trials, 6))`` (clinical degrees,
+  joint order l_hip .. r_ankle). The plant node's offsets are trial 0 of condition 0.
+- :class:`MetricWindow` and :class:`MetricSpec` -- over which samples RMSE, max error, SSE and
+  torque RMS are computed. Default: every sample of [0, T) (the protocol as written);
+  ``MetricWindow.parse("0.3")`` (seconds) or ``"10%"`` (of the cycle) skips the transient.
+- :class:`EffortConvention` -- how a recorded JointState ``effort`` relates to its stamp, stored
+  in bags by its stable string value.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from exo_dynamics.errors import ParameterError
+from exo_dynamics.joints import JOINT_NAMES
+
+#: The protocol's initial-offset half-range, clinical deg (uniform in +/- this per joint).
+OFFSET_RANGE_DEG = 5.0
+#: Fraction of the cycle, at its end, over which the steady-state error is averaged.
+SSE_FRACTION = 0.10
+#: Accepted gait-cycle durations, s: beyond these a reference is not a human gait cycle.
+PERIOD_RANGE_S = (0.3, 5.0)
+
+
+def initial_offsets_deg(seed: int, condition_index: int = 0, trials: int = 1,
+                        explicit=None) -> np.ndarray:
+    """Initial offsets of every trial of one condition, clinical deg, shape (trials, 6).
+
+    Parameters
+    ----------
+    seed : int
+        The study's seed (>= 0).
+    condition_index : int
+        Index of the condition in the study (its own random stream).
+    trials : int
+        Number of trials (rows).
+    explicit : sequence of 6 floats, optional
+        The same offsets for every trial instead of random ones (an empty sequence = None).
+
+    Returns
+    -------
+    ndarray, (trials, 6)
+        Row i: trial i's offsets q_a(0) - q_d(0), clinical degrees, joint order
+        :data:`exo_dynamics.joints.JOINT_NAMES`. The draws fill the array row by row, so row 0
+        is the same whatever ``trials`` is (the plant node's trial 0 equals the runner's).
+    """
+    if explicit is not None and len(explicit) > 0:
+        try:
+            a = np.asarray(explicit, dtype=float)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != (6,) or not np.isfinite(a).all():
+            raise ParameterError(f"initial_offset_deg: expected 6 finite values ({', '.join(JOINT_NAMES)}), "
+                                 f"got {list(explicit)}")
+        return np.tile(a, (trials, 1))
+    for name, v in (("seed", seed), ("condition_index", condition_index), ("trials", trials)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < (1 if name == "trials" else 0):
+            raise ParameterError(f"{name}: expected an integer >= {1 if name == 'trials' else 0}, got {v!r}")
+    rng = np.random.default_rng([int(seed), int(condition_index)])
+    return rng.uniform(-OFFSET_RANGE_DEG, OFFSET_RANGE_DEG, size=(int(trials), 6))
+
+
+def check_period(period_s, where: str = "reference") -> float:
+    """A gait-cycle duration in :data:`PERIOD_RANGE_S`, s; ``expected ..., got ...`` otherwise."""
+    lo, hi = PERIOD_RANGE_S
+    try:
+        p = float(period_s)
+    except (TypeError, ValueError):
+        p = float("nan")
+    if not (math.isfinite(p) and lo <= p <= hi):
+        raise ParameterError(f"{where}: period: expected a gait cycle of {lo:g} to {hi:g} s, got "
+                             f"{period_s!r} s")
+    return p
+
+
+class WindowUnit(enum.Enum):
+    """How a metric window's start is given."""
+
+    SECONDS = "s"
+    PERCENT = "%"
+
+
+@dataclass(frozen=True)
+class MetricWindow:
+    """Where the metrics start: ``value`` seconds, or ``value`` percent of the cycle.
+
+    The window is [start, T) of each cycle; the steady-state error keeps its own final 10 %
+    (it starts at max(start, 0.9 T)). ``MetricWindow()`` (0 s) is the protocol as written: every
+    sample from t = 0, the initial offset included.
+    """
+
+    value: float = 0.0
+    unit: WindowUnit = WindowUnit.SECONDS
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.unit, WindowUnit):
+            raise ParameterError(f"metrics_from: unit: expected a WindowUnit, got {self.unit!r}")
+        v = self.value
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < 0:
+            raise ParameterError(f"metrics_from: expected a finite start >= 0, got {v!r}")
+        if self.unit is WindowUnit.PERCENT and v >= 100 * (1 - SSE_FRACTION):
+            raise ParameterError(f"metrics_from: expected a start below {100 * (1 - SSE_FRACTION):g} % "
+                                 f"of the cycle (the steady-state window), got {v:g} %")
+        object.__setattr__(self, "value", float(v))
+
+    @classmethod
+    def parse(cls, text, field: str = "--metrics-from") -> "MetricWindow":
+        """``"0.3"`` (seconds) or ``"10%"`` (of the cycle); ``expected X, got Y`` otherwise."""
+        if isinstance(text, cls):
+            return text
+        s = str(text).strip()
+        unit = WindowUnit.PERCENT if s.endswith("%") else WindowUnit.SECONDS
+        num = s[:-1].strip() if unit is WindowUnit.PERCENT else (s[:-1].strip() if s.endswith("s") else s)
+        try:
+            v = float(num)
+        except ValueError:
+            v = None
+        if v is None or not math.isfinite(v) or v < 0:
+            raise ParameterError(f"{field}: expected seconds >= 0 (e.g. 0.3) or a percent of the cycle "
+                                 f"(e.g. 10%), got {text!r}")
+        try:
+            return cls(v, unit)
+        except ParameterError as exc:
+            raise ParameterError(f"{field}: {str(exc).split(': ', 1)[1]}") from None
+
+    @property
+    def is_whole_cycle(self) -> bool:
+        """True for a window starting at t = 0 (today's metrics exactly)."""
+        return self.value == 0.0
+
+    def start_s(self, period_s: float) -> float:
+        """The window's start in seconds for a cycle of ``period_s``."""
+        return self.value * period_s / 100.0 if self.unit is WindowUnit.PERCENT else self.value
+
+    def check(self, period_s: float, where: str = "metrics_from") -> float:
+        """The start in seconds, refused when it leaves no sample before the steady-state window."""
+        start = self.start_s(period_s)
+        if start >= (1 - SSE_FRACTION) * period_s:
+            raise ParameterError(f"{where}: expected a start before the steady-state window "
+                                 f"({(1 - SSE_FRACTION) * period_s:.3f} s of a {period_s:.3f} s cycle), "
+                                 f"got {self.label}")
+        return start
+
+    @property
+    def label(self) -> str:
+        """``0 s``, ``0.3 s``, ``10 %``: how results record it."""
+        return f"{self.value:g} %" if self.unit is WindowUnit.PERCENT else f"{self.value:g} s"
+
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """What each metric is computed over (spec section 6), all per trial and per cycle [0, T).
+
+    Attributes
+    ----------
+    window : MetricWindow
+        RMSE, max error, torque RMS (total, feedback, feed-forward) over the samples with
+        t >= window start; SSE over t >= max(window start, (1 - sse_fraction) T).
+    sse_fraction : float
+        The steady-state error's final fraction of the cycle (the protocol's 10 %).
+
+    The definitions themselves (with e the error against the **exact** reference, clinical deg):
+    per-joint RMSE = sqrt(mean_k e_jk^2), overall RMSE = mean of the six per-joint RMSEs; max
+    error = max |e| over joints and samples; SSE = mean |e| over joints and the SSE samples;
+    torque RMS per joint = sqrt(mean_k tau_jk^2), overall = mean of the six.
+    """
+
+    window: MetricWindow = MetricWindow()
+    sse_fraction: float = SSE_FRACTION
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.window, MetricWindow):
+            raise ParameterError(f"metrics window: expected a MetricWindow, got {self.window!r}")
+        f = self.sse_fraction
+        if not isinstance(f, (int, float)) or not (0 < f < 1):
+            raise ParameterError(f"sse_fraction: expected a fraction in (0, 1), got {f!r}")
+
+
+#: The protocol as written: every sample of the cycle, SSE over the final 10 %.
+DEFAULT_METRICS = MetricSpec()
+
+
+class EffortConvention(str, enum.Enum):
+    """How a recorded JointState ``effort`` relates to its stamp (stored in bags by value).
+
+    ``HELD_ENDING_AT_STAMP``
+        The torque held over the control period that *ended* at the stamp (this stack's plant):
+        the torque applied from t on is the effort stamped t + 1 / control rate.
+    ``APPLIED_FROM_STAMP``
+        The torque applied from the stamp on (effort at t is the torque from t).
+    """
+
+    HELD_ENDING_AT_STAMP = "held_over_period_ending_at_stamp"
+    APPLIED_FROM_STAMP = "applied_from_stamp"
+
+    @classmethod
+    def from_stored(cls, value) -> "EffortConvention | None":
+        """The convention a bag's settings name, or None if unknown or missing.
+
+        Reads the enum values and the English sentence of older bags (before the enum).
+        """
+        if isinstance(value, cls):
+            return value
+        if not isinstance(value, str):
+            return None
+        s = value.strip()
+        if s == LEGACY_HELD_SENTENCE:
+            return cls.HELD_ENDING_AT_STAMP
+        try:
+            return cls(s)
+        except ValueError:
+            return None
+
+    def lag_s(self, control_period_s: float) -> float:
+        """Offset from a grid time t to the stamp whose effort is the torque applied from t, s."""
+        return control_period_s if self is EffortConvention.HELD_ENDING_AT_STAMP else 0.0
+
+    def __str__(self) -> str:  # the stored value, in f-strings and str() alike
+        return self.value
+
+
+#: What bags recorded before the enum carry for :attr:`EffortConvention.HELD_ENDING_AT_STAMP`.
+LEGACY_HELD_SENTENCE = "joint_states effort = torque held over the control period ending at the stamp"
