@@ -1,8 +1,8 @@
 # Two commands do everything (see README.md):
 #   make demo   set up .venv on first use, then run the main job on the embedded default
 #   make test   set up .venv on first use, then run the whole test suite
-# Other targets: make study (the offline reproduction of the paper's study), make bench,
-# make colcon-check, make clean.
+# Other targets: make study (the offline reproduction of the paper's study), make fidelity (the
+# paper's Table 6 reading by reading: docs/fidelity.md), make bench, make colcon-check, make clean.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -14,7 +14,12 @@ STAMP  := $(VENV)/.installed
 # ROS_DOMAIN_ID and log folder (test/conftest.py); the demo uses one of its own.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: venv demo study test bench colcon-check clean
+# Real walking data beside the project (the fidelity audit's recordings).
+GAIT   ?= ../shared/gait
+FIDELITY_RECORDINGS := $(GAIT)/rajagopal2016_subject11noload_1.26ms-overground.csv \
+	$(GAIT)/opensim_subject01_1.13ms-treadmill-g10dof.csv $(GAIT)/opensim_subject01_1.13ms-treadmill-g2392.csv
+
+.PHONY: venv demo study fidelity test bench colcon-check clean
 
 venv: $(STAMP)
 
@@ -34,6 +39,13 @@ demo: $(STAMP)
 # The paper's whole simulation study offline (7 conditions x 3 laws x 100 trials x 2 modes).
 study: $(STAMP)
 	$(BIN)/exo-experiment --out out/experiment
+
+# The readings of the paper's protocol (reference mode, metric window, torque split, PD+G gravity
+# sign) side by side on the normative trajectory and the shared recordings, 100 trials (about a
+# minute here): out/fidelity/, then docs/fidelity.md.
+fidelity: $(STAMP)
+	$(BIN)/exo-experiment --audit --trials 100 --out out/fidelity --trajectory normative $(FIDELITY_RECORDINGS)
+	cp out/fidelity/fidelity.md docs/fidelity.md
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

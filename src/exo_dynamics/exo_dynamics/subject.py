@@ -15,6 +15,26 @@ Presets: the five subjects of the paper's Tables 4-5 (``M01``, ``M02``, ``P01``,
   printed; :meth:`Subject.from_anthropometry` gives the Winter-scaled set for comparison or for a
   new subject.
 
+Plausibility (:func:`check_plausible`, run on every subject built): the numbers must describe
+a human, adult or child. Generous documented ranges; outside the outer one the subject is
+refused (:class:`~exo_dynamics.errors.ParameterError`), outside the inner one it loads with an
+:class:`ImplausibleSubjectWarning`:
+
+=========================  ===============================  ===============================
+quantity                   warning outside (unusual)         error outside (impossible)
+=========================  ===============================  ===============================
+body mass                  10-250 kg                         2-650 kg
+height                     0.5-2.3 m                         0.3-2.8 m
+segment mass / body mass   Winter's fraction x 1/2 .. 2      Winter's fraction x 1/3 .. 3
+segment mass (any body)    Winter x 10 kg / 2 .. x 250 kg x 2  Winter x 2 kg / 3 .. x 650 kg x 3
+segment length             0.05-0.8 m                        0.02-1.5 m
+segment length / height    Winter's fraction x 1/2 .. 2      Winter's fraction x 1/3 .. 3
+sum of the seven segments  --                                more than 1.05 x body mass
+=========================  ===============================  ===============================
+
+The paper's P01 and P02 thigh masses (0.142 and 0.148 of body mass, 1.4-1.5 x Winter's) are
+inside the inner band: they load silently (and are flagged in their files).
+
 YAML format (units in the key names)::
 
     name: M01
@@ -31,6 +51,7 @@ YAML format (units in the key names)::
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -55,6 +76,79 @@ WINTER_MASS_FRACTION = {"trunk": 0.486, "thigh": 0.100, "shank": 0.0465, "foot":
 WINTER_LENGTH_FRACTION = {"trunk": 0.288, "thigh": 0.245, "shank": 0.246, "foot": 0.152}
 
 _EXO_KEYS = ("trunk_mass_kg", "thigh_mass_kg", "shank_mass_kg", "foot_mass_kg")
+
+#: Plausibility ranges (module docstring): (warning band, error band) per quantity.
+BODY_MASS_RANGE_KG = ((10.0, 250.0), (2.0, 650.0))
+HEIGHT_RANGE_M = ((0.5, 2.3), (0.3, 2.8))
+SEGMENT_LENGTH_RANGE_M = ((0.05, 0.8), (0.02, 1.5))
+#: Factors around Winter's fractions: (warning, error).
+FRACTION_FACTOR = (2.0, 3.0)
+#: The human segments together weigh at most this x body mass (Winter's sum is 0.808).
+SEGMENT_SUM_MAX = 1.05
+
+
+class ImplausibleSubjectWarning(UserWarning):
+    """A subject's parameter is unusual for a human (but not impossible); see the module docstring."""
+
+
+def _band(value: float, band: tuple[float, float]) -> bool:
+    return band[0] <= value <= band[1]
+
+
+def check_plausible(subject: "Subject") -> list[str]:
+    """Refuse impossible and flag unusual human parameters of ``subject``.
+
+    Returns
+    -------
+    list of str
+        The unusual findings, each also issued as an :class:`ImplausibleSubjectWarning`.
+
+    Raises
+    ------
+    ParameterError
+        A value outside the impossible band (``expected X, got Y``).
+    """
+    name = subject.name
+    unusual = []
+
+    def judge(what: str, value: float, warn: tuple, err: tuple, unit: str, shown: str | None = None):
+        got = shown or f"{value:g} {unit}"
+        if not _band(value, err):
+            raise ParameterError(f"subject {name}: {what}: expected {err[0]:g}-{err[1]:g} {unit} for a "
+                                 f"human, got {got}")
+        if not _band(value, warn):
+            unusual.append(f"subject {name}: {what}: {got} is unusual for a human "
+                           f"(usual {warn[0]:g}-{warn[1]:g} {unit}); check the value")
+
+    body, height = subject.body_mass_kg, subject.height_m
+    if body is not None:
+        judge("body_mass_kg", body, *BODY_MASS_RANGE_KG, "kg")
+    if height is not None:
+        judge("height_m", height, *HEIGHT_RANGE_M, "m")
+    fw, fe = FRACTION_FACTOR
+    (bw_lo, bw_hi), (be_lo, be_hi) = BODY_MASS_RANGE_KG
+    for seg in SEGMENT_NAMES:
+        generic = seg.split("_", 1)[-1]
+        m, length = subject.human[seg].mass_kg, subject.human[seg].length_m
+        f = WINTER_MASS_FRACTION[generic]
+        judge(f"segments.{seg}.mass_kg", m, (f * bw_lo / fw, f * bw_hi * fw), (f * be_lo / fe, f * be_hi * fe), "kg")
+        if body is not None:
+            judge(f"segments.{seg}.mass_kg / body_mass_kg", m / body, (f / fw, f * fw), (f / fe, f * fe),
+                  "of body mass", f"{m:g} kg = {m / body:.3g} of body mass (Winter {f:g})")
+        judge(f"segments.{seg}.length_m", length, *SEGMENT_LENGTH_RANGE_M, "m")
+        if height is not None:
+            lf = WINTER_LENGTH_FRACTION[generic]
+            judge(f"segments.{seg}.length_m / height_m", length / height, (lf / fw, lf * fw),
+                  (lf / fe, lf * fe), "of height", f"{length:g} m = {length / height:.3g} of height (Winter {lf:g})")
+    if body is not None:
+        total = sum(subject.human[s].mass_kg for s in SEGMENT_NAMES)
+        if total > SEGMENT_SUM_MAX * body:
+            raise ParameterError(f"subject {name}: segments: expected the seven segments to weigh at most "
+                                 f"{SEGMENT_SUM_MAX:g} x body mass ({SEGMENT_SUM_MAX * body:.1f} kg), got "
+                                 f"{total:.1f} kg")
+    for text in unusual:
+        warnings.warn(text, ImplausibleSubjectWarning, stacklevel=4)
+    return unusual
 
 
 @dataclass(frozen=True)
@@ -121,6 +215,7 @@ class Subject:
         exo = dict.fromkeys(SEGMENT_NAMES, 0.0)
         exo.update({k: float(v) for k, v in self.exoskeleton_kg.items()})
         object.__setattr__(self, "exoskeleton_kg", exo)
+        check_plausible(self)
 
     # ------------------------------------------------------------------ derived values
     @property
