@@ -136,3 +136,51 @@ def test_gains_file_errors(tmp_path):
     p.write_text("exo_controller:\n  ros__parameters:\n    kd: [1, 1, 1, 1, 1, 1]\n")
     with pytest.raises(ConfigFileError, match=r"missing \['kp'\]"):
         Gains.from_yaml(p)
+
+
+@pytest.mark.parametrize("pelvis", [None, np.array([0.3, -1.2])])
+def test_parts_feedforward_and_feedback(model, rng, pelvis):
+    """Feed-forward = the law with zero error; feedback = the rest, each on its own path:
+    PD 0 + Kp e + Kd ed; PD+G G + (Kp e + Kd ed); CT M qdd_d + C qd + G + M_ab qdd_b and
+    M_aa (Kp e + Kd ed), built here from the full model's 9 x 9 mass matrix."""
+    qa, qda, q_d, qd_d, qdd_d = states(rng)
+    legs = model.leg_dynamics()
+    e, ed = q_d - qa, qd_d - qda
+    q = np.zeros((len(qa), 9))
+    q[:, 0] = np.pi / 2
+    q[:, 1:7] = qa
+    M = model.mass_matrix(q)[:, 1:7, 1:7]
+    want = {"pd": (np.zeros_like(qa), KP * e + KD * ed),
+            "pd_g": (model.gravity(q)[:, 1:7], KP * e + KD * ed),
+            "ct": (legs.inverse(qa, qda, qdd_d, pelvis), np.einsum("nij,nj->ni", M, KP * e + KD * ed))}
+    for name, (ff, fb) in want.items():
+        law = make_law(name, model)
+        p = law.parts(qa, qda, q_d, qd_d, qdd_d, pelvis)
+        np.testing.assert_array_equal(p.total, law(qa, qda, q_d, qd_d, qdd_d, pelvis))
+        np.testing.assert_allclose(p.feedforward, ff, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(p.feedback, fb, rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(p.feedforward + p.feedback, p.total, rtol=1e-12, atol=1e-10)
+        one = law.parts(qa[0], qda[0], q_d[0], qd_d[0], qdd_d[0], pelvis)
+        for a, b in zip(one, p):
+            np.testing.assert_allclose(a, b[0], rtol=1e-12, atol=1e-10)
+
+
+def test_parts_with_saturation_count_the_clipping_as_feedback(model, rng):
+    qa, qda, q_d, qd_d, qdd_d = states(rng)
+    law = make_law("ct", model, Gains(KP, KD, np.full(6, 5.0)))
+    p = law.parts(qa, qda, q_d, qd_d, qdd_d)
+    assert (np.abs(p.total) <= 5.0 + 1e-12).all()
+    np.testing.assert_allclose(p.feedforward + p.feedback, p.total, atol=1e-12)
+
+
+def test_gravity_sign(model, rng):
+    qa, qda, q_d, qd_d, qdd_d = states(rng)
+    plus = make_law("pd_g", model)
+    minus = make_law("pd_g", model, gravity_sign=-1)
+    assert plus.gravity_sign == 1.0 and minus.gravity_sign == -1.0
+    g = model.leg_dynamics().gravity(qa)
+    np.testing.assert_allclose(minus(qa, qda, q_d, qd_d) - plus(qa, qda, q_d, qd_d), -2 * g, atol=1e-12)
+    np.testing.assert_allclose(minus.parts(qa, qda, q_d, qd_d).feedforward, -g, atol=1e-12)
+    for bad in (0, 2, 0.5, True):
+        with pytest.raises(ParameterError, match=rf"pd_g_gravity_sign: expected \+1 or -1, got {bad!r}"):
+            make_law("pd_g", model, gravity_sign=bad)

@@ -1,6 +1,7 @@
 """The experiment runner: protocol, pairing, seeding, outputs, the CLI (small grids)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -169,3 +170,157 @@ def test_cli_one_cycle_csv(tmp_path, capsys, closed):
                  "--out", str(tmp_path / "o"), "--no-figures", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["summaries"][0]["rmse_deg"] < 2
+
+
+# ---------------------------------------------------------------- typed rows and improvement
+def test_rows_and_summaries_are_typed(small):
+    from exo_sim.experiment import Summary, TrialRow
+    from exo_sim.metrics import MetricValues
+
+    _, res = small
+    assert all(isinstance(r, TrialRow) for r in res.rows)
+    r = res.rows[0]
+    assert isinstance(r.metrics, MetricValues) and len(r.offsets_deg) == 6
+    d = r.to_dict()
+    assert d["rmse_deg"] == r.metrics.rmse_deg == r["rmse_deg"]
+    assert d["rmse_l_hip_deg"] == r.metrics.rmse_joint_deg[0]
+    assert d["offset_r_ankle_deg"] == r.offsets_deg[5]
+    s = summarize(res.rows)
+    assert all(isinstance(x, Summary) for x in s)
+    diverged = [r for r in res.rows if r.diverged]
+    assert diverged and all(r.metrics is None and r.to_dict()["rmse_deg"] is None for r in diverged)
+
+
+def test_improvement_of_means_is_the_papers_and_per_trial_is_separate(small):
+    from exo_sim.metrics import improvement_percent
+
+    _, res = small
+    assert round(float(improvement_percent(4.98, 0.31)), 1) == 93.8  # the paper's M01 0.4 m/s CT
+    for s in summarize(res.rows):
+        if s.mode != "sampled@1000Hz" or s.controller == "pd":
+            continue
+        pd = [x for x in summarize(res.rows) if (x.condition, x.mode, x.controller) == (s.condition, s.mode, "pd")][0]
+        assert s.improvement_vs_pd_percent == pytest.approx((pd.rmse_deg - s.rmse_deg) / pd.rmse_deg * 100, rel=1e-12)
+        per = [r.improvement_vs_pd_percent for r in res.rows
+               if (r.condition, r.mode, r.controller) == (s.condition, s.mode, s.controller)]
+        assert s.improvement_per_trial_mean_percent == pytest.approx(np.mean(per), rel=1e-12)
+        assert s.improvement_per_trial_std_percent == pytest.approx(np.std(per, ddof=1), rel=1e-12)
+        assert s.improvement_pairs == 4
+        # the two statistics differ (a mean of ratios is not a ratio of means)
+        assert s.improvement_vs_pd_percent != s.improvement_per_trial_mean_percent
+
+
+def test_diverged_trials_are_counted_never_averaged():
+    """Rows with some diverged trials: means over the completed ones, counted in the tables."""
+    from dataclasses import replace
+
+    from exo_sim import report
+    from exo_sim.experiment import paired_improvements
+
+    cond = (Condition("M01 (1.2 m/s)", ExoModel.from_subject("M01"), default_reference(1.2), speed_m_s=1.2),)
+    rows = run_experiment(ExperimentSpec(conditions=cond, trials=4, controllers=("pd", "ct"))).rows
+    # mark PD trial 1 and CT trial 3 diverged (as the runner would: no metrics)
+    rows = [replace(r, diverged=True, diverged_at_s=0.1, metrics=None)
+            if (r.controller, r.trial) in (("pd", 1), ("ct", 3)) else r for r in rows]
+    rows = paired_improvements(rows)
+    pd, ct = summarize(rows)
+    assert (pd.trials, pd.diverged, pd.completed, ct.diverged) == (4, 1, 3, 1)
+    ok = [r.rmse_deg for r in rows if r.controller == "ct" and not r.diverged]
+    assert ct.rmse_deg == pytest.approx(np.mean(ok))
+    assert ct.improvement_pairs == 2 and ct.pd_completed == 3  # trials 0 and 2 have both sides
+    t6, t7 = report.table6_markdown([pd, ct]), report.table7_markdown([pd, ct])
+    assert "(mean of 3 completed)" in t6 and "(PD over 3, CT over 3)" in t6
+    assert "| 1/4 |" in t6 and "| 1/4 |" in t7
+    assert "Diverged" in t6.splitlines()[2] and "Diverged" in t7.splitlines()[2]
+
+
+def test_all_diverged_pd_gives_no_improvement(small):
+    _, res = small
+    ct = [s for s in summarize(res.rows) if s.mode == "sampled@100Hz" and s.controller == "ct"][0]
+    pd = [s for s in summarize(res.rows) if s.mode == "sampled@100Hz" and s.controller == "pd"][0]
+    assert pd.diverged == pd.trials == 4
+    assert ct.improvement_vs_pd_percent is None and ct.improvement_per_trial_mean_percent is None
+    assert ct.improvement_pairs == 0
+
+
+def test_cli_records_the_reading(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["--subject", "M01", "--speed", "1.2", "--trials", "2", "--controller", "pd", "ct",
+                 "--reference", "hold", "--reference-rate", "200", "--metrics-from", "10%",
+                 "--out", str(out), "--no-figures", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["settings"]["reference_mode"] == "hold" and data["settings"]["metrics_from"] == ["10 %"]
+    s = data["summaries"][1]
+    assert (s["reference_mode"], s["reference_rate_hz"], s["metrics_from"], s["pd_g_gravity_sign"]) == \
+        ("hold", 200.0, "10 %", 1.0)
+    assert "improvement_per_trial_mean_percent" in s and "torque_rms_feedback_nm" in s
+    rows = json.loads((out / "results.json").read_text())
+    assert all(r["reference_mode"] == "hold" and r["metrics_from"] == "10 %" for r in rows)
+    assert "Reading: reference hold@200Hz, metrics from 10 %" in (out / "table6.md").read_text()
+
+
+# ---------------------------------------------------------------- bad input: one line, exit 2
+def _one_line_error(capsys, *needles):
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["--reference", "cubic"], ("--reference", "expected one of ['exact', 'hermite', 'hold', 'fd']", "got 'cubic'")),
+    (["--reference-rate", "-5"], ("--reference-rate", "expected a finite rate > 0 Hz", "got '-5'")),
+    (["--reference-rate", "abc"], ("--reference-rate", "expected a finite rate", "got 'abc'")),
+    (["--reference-rate", "3"], ("--reference-rate", "whole number of nanoseconds", "got '3'")),
+    (["--metrics-from", "soon"], ("--metrics-from", "expected seconds >= 0", "got 'soon'")),
+    (["--metrics-from", "-0.1"], ("--metrics-from", "expected seconds >= 0", "got '-0.1'")),
+    (["--metrics-from", "95%"], ("--metrics-from", "expected a start below 90 %", "got 95 %")),
+    (["--metrics-from", "2"], ("metrics_from", "expected a start before the steady-state window", "got 2 s")),
+    (["--pd-g-gravity-sign", "2"], ("--pd-g-gravity-sign", "expected +1 or -1", "got '2'")),
+    (["--period", "1e-4", "--trajectory", "x.csv"], ("--period", "expected a gait cycle of 0.3 to 5 s", "got 0.0001")),
+])
+def test_cli_bad_option_values_are_one_line(tmp_path, capsys, args, needles):
+    base = ["--subject", "M01", "--speed", "1.2", "--trials", "1", "--out", str(tmp_path / "o"), "--no-figures"]
+    with pytest.raises(SystemExit) as exc:
+        code = main(base + args)
+        raise SystemExit(code)
+    assert exc.value.code == 2
+    _one_line_error(capsys, *needles)
+
+
+def test_cli_out_is_checked_before_the_study(tmp_path, capsys, monkeypatch):
+    import exo_sim.experiment_cli as cli
+
+    def no_study(*a, **k):
+        raise AssertionError("the simulation must not start with a bad --out")
+
+    monkeypatch.setattr(cli, "run_experiment", no_study)
+    afile = tmp_path / "a_file"
+    afile.write_text("x")
+    for out, needle in ((afile, "expected a folder (or a path to create one), got the existing file"),
+                        (afile / "sub", "is a file"),
+                        (Path("/proc/exo_no_such_place/out"), "expected a writable folder")):
+        assert main(["--subject", "M01", "--trials", "1", "--out", str(out)]) == 2
+        _one_line_error(capsys, "exo-experiment: error: --out:", needle)
+
+
+def test_cli_undecodable_trajectory_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "walk.csv"
+    bad.write_bytes(b"time_s,l_hip\n\xff\xfe\x00\x81 garbage \xc3\x28\n" * 20)
+    assert main(["--trajectory", str(bad), "--subject", "M01", "--trials", "1", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "exo-experiment: error:", "walk.csv")
+    js = tmp_path / "ref.json"
+    js.write_bytes(b"\xff\xfe{not json")
+    assert main(["--trajectory", str(js), "--subject", "M01", "--trials", "1", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "exo-experiment: error:", "ref.json")
+    assert main(["--trajectory", str(tmp_path), "--subject", "M01", "--trials", "1", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "expected a file or 'normative[@SPEED]', got the folder")
+
+
+def test_cli_short_period_reference_is_refused(tmp_path, capsys):
+    path = default_reference(1.2).with_period(1e-4).save(tmp_path / "fast.json")
+    assert main(["--trajectory", str(path), "--subject", "M01", "--trials", "1", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "period: expected a gait cycle of 0.3 to 5 s", "got 0.0001")

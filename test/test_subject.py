@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from exo_dynamics import PRESETS, SEGMENT_NAMES, ExoModel, Subject
-from exo_dynamics.subject import WINTER_LENGTH_FRACTION, WINTER_MASS_FRACTION
+from exo_dynamics import ParameterError
+from exo_dynamics.subject import (WINTER_LENGTH_FRACTION, WINTER_MASS_FRACTION,
+                                  ImplausibleSubjectWarning, check_plausible)
 
 # Paper Tables 4-5: body mass, height, trunk mass, (thigh, shank, foot) mass and length
 TABLES = {
@@ -79,5 +81,64 @@ def test_round_trip_dict():
 def test_per_side_override(tmp_path):
     text = Subject.from_preset("M01").to_dict()
     text["segments"]["r_foot"] = {"mass_kg": 2.0, "length_m": 0.3}
-    s = Subject.from_dict(text)
+    with pytest.warns(ImplausibleSubjectWarning, match=r"r_foot.mass_kg / body_mass_kg: 2 kg = 0.0319"):
+        s = Subject.from_dict(text)  # 2.2 x Winter's foot fraction: loads, flagged
     assert s.human["r_foot"].mass_kg == 2.0 and s.human["l_foot"].mass_kg == 0.91
+
+
+# ---------------------------------------------------------------- plausibility (human ranges)
+def _with(name="M01", **segments):
+    d = Subject.from_preset(name).to_dict()
+    for seg, entry in segments.items():
+        d["segments"][seg] = {**d["segments"][seg], **entry}
+    return d
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(l_thigh={"mass_kg": 6270.0}), r"segments.l_thigh.mass_kg: expected 0.0667-195 kg for a human, got 6270 kg"),
+    (dict(l_thigh={"mass_kg": 30.0}), r"segments.l_thigh.mass_kg / body_mass_kg: expected 0.0333-0.3 of body mass"),
+    (dict(r_shank={"length_m": 5.0}), r"segments.r_shank.length_m: expected 0.02-1.5 m for a human, got 5 m"),
+    (dict(l_foot={"length_m": 0.01}), r"segments.l_foot.length_m: expected 0.02-1.5 m"),
+])
+def test_impossible_segments_are_refused(change, match):
+    with pytest.raises(ParameterError, match=match):
+        Subject.from_dict(_with(**change))
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("body_mass_kg", 1000.0, r"body_mass_kg: expected 2-650 kg for a human, got 1000 kg"),
+    ("body_mass_kg", 1.0, r"body_mass_kg: expected 2-650 kg"),
+    ("height_m", 4.0, r"height_m: expected 0.3-2.8 m for a human, got 4 m"),
+])
+def test_impossible_body_values_are_refused(field, value, match):
+    d = Subject.from_preset("M01").to_dict()
+    d[field] = value
+    with pytest.raises(ParameterError, match=match):
+        Subject.from_dict(d)
+
+
+def test_segments_heavier_than_the_body_are_refused():
+    d = _with(trunk={"mass_kg": 60.0})  # 60 + the legs > 1.05 x 62.65 kg (trunk alone is 0.96)
+    with pytest.raises(ParameterError, match=r"expected the seven segments to weigh at most 1.05 x body mass"):
+        Subject.from_dict(d)
+
+
+def test_unusual_values_warn_and_load(recwarn):
+    with pytest.warns(ImplausibleSubjectWarning, match=r"l_thigh.length_m: 0.9 m is unusual"):
+        s = Subject.from_dict(_with(l_thigh={"length_m": 0.9}))
+    assert s.human["l_thigh"].length_m == 0.9
+    with pytest.warns(ImplausibleSubjectWarning, match=r"body_mass_kg: 300 kg is unusual"):
+        Subject.from_anthropometry("heavy", 300.0, 1.9)
+    assert check_plausible(Subject.from_preset("M02")) == []
+
+
+def test_papers_subjects_children_and_adults_load_without_warning():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning fails
+        for name in PRESETS:  # P01 / P02 thighs 0.142, 0.148 of body mass: inside the usual band
+            Subject.from_preset(name)
+        Subject.from_anthropometry("child", 15.0, 0.95)
+        Subject.from_anthropometry("tall", 120.0, 2.1)
+        Subject.from_preset("P01").without_exoskeleton()

@@ -114,11 +114,11 @@ def check_plausible(subject: "Subject") -> list[str]:
     def judge(what: str, value: float, warn: tuple, err: tuple, unit: str, shown: str | None = None):
         got = shown or f"{value:g} {unit}"
         if not _band(value, err):
-            raise ParameterError(f"subject {name}: {what}: expected {err[0]:g}-{err[1]:g} {unit} for a "
+            raise ParameterError(f"subject {name}: {what}: expected {err[0]:.3g}-{err[1]:.3g} {unit} for a "
                                  f"human, got {got}")
         if not _band(value, warn):
             unusual.append(f"subject {name}: {what}: {got} is unusual for a human "
-                           f"(usual {warn[0]:g}-{warn[1]:g} {unit}); check the value")
+                           f"(usual {warn[0]:.3g}-{warn[1]:.3g} {unit}); check the value")
 
     body, height = subject.body_mass_kg, subject.height_m
     if body is not None:
@@ -329,8 +329,8 @@ class Subject:
             return cls(name=name, human=human, exoskeleton_kg=exo,
                        body_mass_kg=data.get("body_mass_kg"), height_m=data.get("height_m"),
                        source=str(data.get("source", where)))
-        except ParameterError as exc:
-            raise ParameterError(f"{where}: {exc}") from None
+        except ParameterError as exc:  # the subject's own messages name it already
+            raise ParameterError(str(exc) if where == "subject" else f"{where}: {exc}") from None
 
     @classmethod
     def from_anthropometry(cls, name: str, body_mass_kg: float, height_m: float,
