@@ -2,7 +2,9 @@
 
 The issue's case: 5 subjects x 3 laws x 100 Monte Carlo trials, sampled control at 1 kHz, on the
 embedded normative trajectory (each subject at one speed: its paper speed, M01 at 1.2 m/s), plus
-the default study (the paper's seven conditions) in both modes for reference.
+the default study (the paper's seven conditions) in both modes for reference, and the cost of
+the controller's sampled reference modes (hermite, hold, fd at 100 Hz) as ratios against the
+exact reference measured in the same run.
 Usage: ``python bench/bench_experiment.py [--trials N]``.
 """
 
@@ -13,6 +15,7 @@ import os
 import platform
 import time
 
+from exo_control.desired import ReferenceMode
 from exo_dynamics import ExoModel
 from exo_gait_player.default import default_reference
 from exo_sim import paper
@@ -25,8 +28,8 @@ def conditions(pairs):
                            default_reference(v, extrapolate=True), speed_m_s=v) for s, v in pairs)
 
 
-def run(label, conds, trials, modes):
-    spec = ExperimentSpec(conditions=conds, trials=trials, modes=modes)
+def run(label, conds, trials, modes, reference=ReferenceMode.EXACT):
+    spec = ExperimentSpec(conditions=conds, trials=trials, modes=modes, reference_mode=reference)
     t0 = time.perf_counter()
     res = run_experiment(spec)
     wall = time.perf_counter() - t0
@@ -50,6 +53,11 @@ def main() -> None:
         (SimSettings("sampled", 1000.0),))
     run("paper's 7 conditions x 3 laws x trials, continuous", seven, args.trials,
         (SimSettings("continuous"),))
+    base = run("5 subjects, sampled 1 kHz, reference exact", five, args.trials, (SimSettings("sampled", 1000.0),))
+    for mode in (ReferenceMode.HERMITE, ReferenceMode.HOLD, ReferenceMode.FD):
+        w = run(f"5 subjects, sampled 1 kHz, reference {mode.value}@100Hz", five, args.trials,
+                (SimSettings("sampled", 1000.0),), mode)
+        print(f"  -> {mode.value}: {w / base:.2f} x the exact reference's wall time (same run)")
 
 
 if __name__ == "__main__":

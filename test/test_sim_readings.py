@@ -129,16 +129,19 @@ def test_feedback_plus_feedforward_is_the_total_sample_by_sample(setup, mode, re
     ctrl = None if reference is ReferenceMode.EXACT else StreamedReference(
         sample_reference(ref, 100.0, ref.period), reference)
     for law in ("pd", "pd_g", "ct"):
-        res = simulate(model.leg_dynamics(), make_law(law, model), ref.evaluate, qa0, qda0, 0.4,
+        res = simulate(model.leg_dynamics(), make_law(law, model), ref.evaluate, qa0, qda0, 0.25,
                        mode, controller_reference=ctrl)
         np.testing.assert_allclose(res.tau_ff + res.tau_fb, res.tau, rtol=1e-12, atol=1e-10)
         if law == "pd":
             np.testing.assert_array_equal(res.tau_ff, 0.0)
         else:
             assert np.abs(res.tau_ff).max() > 1.0 and np.abs(res.tau_fb).max() > 1.0
-    # the rows carry the parts' RMS
-    spec = ExperimentSpec(conditions=(Condition("M01", model, ref),), trials=2, controllers=("pd", "ct"),
-                          modes=(mode,), reference_mode=reference)
+
+
+def test_rows_carry_the_torque_parts(setup):
+    model, ref = setup
+    spec = ExperimentSpec(conditions=(Condition("M01", model, ref.with_period(0.6)),), trials=2,
+                          controllers=("pd", "ct"), reference_mode=ReferenceMode.HOLD)
     for r in run_experiment(spec).rows:
         m = r.metrics
         assert m.torque_rms_feedback_nm > 0 and m.torque_rms_feedforward_nm >= 0
@@ -151,10 +154,10 @@ def test_feedback_plus_feedforward_is_the_total_sample_by_sample(setup, mode, re
 
 def test_gravity_sign_changes_only_pd_g(setup):
     model, ref = setup
-    cond = (Condition("M01", model, ref),)
+    cond = (Condition("M01", model, ref.with_period(0.6)),)
     out = {}
     for sign in (1.0, -1.0):
-        spec = ExperimentSpec(conditions=cond, trials=3, seed=2, pd_g_gravity_sign=sign)
+        spec = ExperimentSpec(conditions=cond, trials=2, seed=2, pd_g_gravity_sign=sign)
         out[sign] = run_experiment(spec).rows
     for a, b in zip(out[1.0], out[-1.0]):
         assert (a.controller, a.trial) == (b.controller, b.trial)

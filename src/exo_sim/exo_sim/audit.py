@@ -178,7 +178,7 @@ def _paper_row(subj: str, v: float) -> str:
 
 TABLE_HEAD = ("| Reading | Condition | PD RMSE | PD+G RMSE | CT RMSE | CT max err (offset) | CT SSE "
               "| PD+G vs PD % (+G) | PD+G vs PD % (-G) | PD torque | CT torque | CT feedback torque "
-              "| CT torque saving % | CT feedback saving % | reproduced | diverged |")
+              "| CT torque saving % | CT feedback saving % | reproduced | diverged (4 laws' trials) |")
 TABLE_RULE = "| --- " * 16 + "|"
 
 
