@@ -280,7 +280,7 @@ def _one_line_error(capsys, *needles):
     (["--metrics-from", "95%"], ("--metrics-from", "expected a start below 90 %", "got 95 %")),
     (["--metrics-from", "2"], ("metrics_from", "expected a start before the steady-state window", "got 2 s")),
     (["--pd-g-gravity-sign", "2"], ("--pd-g-gravity-sign", "expected +1 or -1", "got '2'")),
-    (["--period", "1e-4", "--trajectory", "x.csv"], ("--period", "expected a gait cycle of 0.3 to 5 s", "got 0.0001")),
+    (["--period", "1e-4", "--trajectory", "x.csv"], ("--period", "expected a gait cycle duration of 0.3-5 s", "got 0.0001")),
 ])
 def test_cli_bad_option_values_are_one_line(tmp_path, capsys, args, needles):
     base = ["--subject", "M01", "--speed", "1.2", "--trials", "1", "--out", str(tmp_path / "o"), "--no-figures"]
@@ -321,6 +321,11 @@ def test_cli_undecodable_trajectory_is_one_line(tmp_path, capsys):
 
 
 def test_cli_short_period_reference_is_refused(tmp_path, capsys):
-    path = default_reference(1.2).with_period(1e-4).save(tmp_path / "fast.json")
+    import json
+
+    path = default_reference(1.2).save(tmp_path / "fast.json")
+    doc = json.loads(path.read_text())
+    doc["period_s"] = 1e-4                     # a file edited by hand (GaitReference refuses it)
+    path.write_text(json.dumps(doc))
     assert main(["--trajectory", str(path), "--subject", "M01", "--trials", "1", "--out", str(tmp_path / "o")]) == 2
-    _one_line_error(capsys, "period: expected a gait cycle of 0.3 to 5 s", "got 0.0001")
+    _one_line_error(capsys, "period: expected a gait cycle duration of 0.3-5 s", "got 0.0001")

@@ -162,8 +162,9 @@ def test_killed_recorder_leaves_a_recoverable_bag(tmp_path, ros_domain):
         acks = []
         with client_node(ros_domain, "test_watch") as (node, ex):
             watch(node, "/recorder/progress", TimeReference, acks)
-            spin_until(ex, lambda: len(acks) >= 20 and stamp_of_ref(acks[-1][1]) > 1.0e9,
-                       "the recorder to acknowledge 1 s of states")
+            spin_until(ex, lambda: acks and time.monotonic() - acks[0][0] > 5 * flush
+                       and stamp_of_ref(acks[-1][1]) > 1.0e9,
+                       "the recorder to acknowledge 1 s of states, over more than 5 flush periods")
             t_kill = time.monotonic()
             g.stop("recorder", signal.SIGKILL)
         assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")  # goes on without it

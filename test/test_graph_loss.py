@@ -51,6 +51,7 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
     try:
         with Graph(ros_domain, tmp_path) as g:
             g.start("recorder", bag_dir=str(bag))
+            g.wait_log("recorder", "recording ")  # subscribed before anyone publishes
             g.start("controller")
             g.start("player", cycles=cycles)
             g.start("plant", record_timeout_s=60.0)
@@ -97,7 +98,7 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
     assert counts["/exo_controller/controller_state"] == n // 10 + 1
     assert counts["/clock"] == n // 10 + 1 + (n % 10 != 0)
     rec = recording(bag)
-    assert rec["lost_total"] == 0, rec
+    assert rec["lost_total"] == 0, {t: c for t, c in rec["topics"].items() if c["lost"]}
     fin = [e for e in load_bag(bag).events if e["event"] == "finished"][-1]
     assert fin["flow_control"] and fin["recorder_waits"] >= 1 and fin["recorder_wait_s"] >= 2.0
     assert fin["safe_steps"] == 0 and fin["steps"] == n

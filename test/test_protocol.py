@@ -149,8 +149,20 @@ def test_runner_window_zero_equals_the_metrics_of_its_own_trajectories():
 
 def test_periods_outside_a_gait_cycle_are_refused():
     model = ExoModel.from_subject("M01")
+    ref = default_reference(1.2)
+
+    class Bare:  # any object with evaluate() and period: the runner checks it too
+        def __init__(self, period):
+            self.period = period
+
+        def evaluate(self, t):
+            return ref.evaluate(t)
+
     for period in (1e-4, 0.29, 5.5):
-        cond = (Condition("fast", model, default_reference(1.2).with_period(period)),)
-        with pytest.raises(ParameterError, match=r"condition fast: period: expected a gait cycle of 0.3 to 5 s, got"):
-            ExperimentSpec(conditions=cond)
+        with pytest.raises(ParameterError, match=r"period: expected a gait cycle duration of 0.3-5 s, got"):
+            ref.with_period(period)              # a GaitReference refuses it at once ...
+        cond = (Condition("fast", model, Bare(period)),)
+        with pytest.raises(ParameterError, match=r"condition fast: period: expected a gait cycle duration "
+                                                 r"of 0.3-5 s, got"):
+            ExperimentSpec(conditions=cond)      # ... and so does the runner, for any reference
     assert protocol.check_period(1.2) == 1.2

@@ -218,7 +218,7 @@ def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
             "initial_offset_deg": [float(x) for x in args.initial_offset_deg] if args.initial_offset_deg else None,
             "cycles": args.cycles, "trajectory": args.trajectory or f"normative@{args.speed:g}",
             "speed_m_s": args.speed, "pelvis": args.pelvis, "gains": gains.to_dict(),
-            "effort_convention": EFFORT_CONVENTION, "started": datetime.now().isoformat(timespec="seconds")}
+            "effort_convention": EFFORT_CONVENTION.value, "started": datetime.now().isoformat(timespec="seconds")}
 
 
 class Graph:
@@ -307,6 +307,8 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
     try:
         for table in NODES:
             graph.start(table, [str(config_path(table.params_file)), *extra, str(run_params)])
+            if table is RECORDER:  # the recorder hears everything the others publish, from their start
+                _wait_recording(graph, args.timeout)
         (log_dir / f"{controller}_pids.txt").write_text(
             "".join(f"{n}={p.pid}\n" for n, p in graph.procs.items()))
         deadline = time.monotonic() + args.timeout
@@ -346,6 +348,21 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
             if not any(f.startswith(name) for f in result.failures):
                 result.failures.append(f"{name} exit {o.code} ({o.how})")
     return result
+
+
+def _wait_recording(graph: Graph, timeout: float) -> None:
+    """Until the recorder has subscribed (its log says so), it exits, a stop signal, or timeout."""
+    log = graph.outcomes[RECORDER.node].log
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not stop.requested():
+        if graph.procs[RECORDER.node].poll() is not None:
+            return  # the main loop reports it
+        try:
+            if "recording " in log.read_text(errors="replace"):
+                return
+        except OSError:
+            pass
+        time.sleep(0.02)
 
 
 def _plant_started(graph: Graph) -> bool:

@@ -169,7 +169,7 @@ class ExperimentSpec:
         if not self.metric_windows or not all(isinstance(w, MetricWindow) for w in self.metric_windows):
             raise ParameterError(f"metric_windows: expected one or more MetricWindow, got {self.metric_windows!r}")
         for c in self.conditions:
-            protocol.check_period(c.period, f"condition {c.label}")
+            protocol.check_period(c.period, f"condition {c.label}: period")
             for w in self.metric_windows:
                 w.check(c.period, f"metrics_from (condition {c.label})")
 

@@ -187,7 +187,7 @@ def load_trajectory(spec: str, speed: float | None, period: float | None, subjec
         raise ExoError(f"--trajectory {path}: expected a readable, text-decodable gait recording or "
                        f"reference, got {type(exc).__name__}: {_one_line(exc)}") from None
     v = ref.settings.get("speed_m_s") if isinstance(ref.settings, dict) else None
-    protocol.check_period(ref.period, f"--trajectory {path.name}")
+    protocol.check_period(ref.period, f"--trajectory {path.name}: period")
     return ref, path.name, v
 
 

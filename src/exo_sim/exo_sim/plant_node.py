@@ -164,7 +164,7 @@ class PlantSimulator(Node):
         self.event("started", 0.0, mode=self.mode.value, subject=self.model.subject.name,
                    control_rate_hz=self.rate, initial_offset_deg=self.offsets.tolist(), seed=self.seed,
                    pelvis=self.pelvis, end_s=self.end_k * self.plant.period_ns * 1e-9,
-                   effort_convention=EFFORT_CONVENTION, flow_control=self.stepper.flow_control,
+                   effort_convention=EFFORT_CONVENTION.value, flow_control=self.stepper.flow_control,
                    max_command_age_periods=self.settings.max_command_age,
                    safe_torque=self.settings.safe_torque.value)
         if extra:

@@ -24,13 +24,14 @@ import numpy as np
 
 from exo_dynamics.errors import ParameterError
 from exo_dynamics.joints import JOINT_NAMES
+# Accepted gait-cycle durations: defined, and checked, with the gait references
+from exo_gait_player.reference import PERIOD_RANGE_S  # noqa: F401 - part of this module's API
+from exo_gait_player.reference import check_period as _check_gait_period
 
 #: The protocol's initial-offset half-range, clinical deg (uniform in +/- this per joint).
 OFFSET_RANGE_DEG = 5.0
 #: Fraction of the cycle, at its end, over which the steady-state error is averaged.
 SSE_FRACTION = 0.10
-#: Accepted gait-cycle durations, s: beyond these a reference is not a human gait cycle.
-PERIOD_RANGE_S = (0.3, 5.0)
 
 
 def initial_offsets_deg(seed: int, condition_index: int = 0, trials: int = 1,
@@ -71,17 +72,10 @@ def initial_offsets_deg(seed: int, condition_index: int = 0, trials: int = 1,
     return rng.uniform(-OFFSET_RANGE_DEG, OFFSET_RANGE_DEG, size=(int(trials), 6))
 
 
-def check_period(period_s, where: str = "reference") -> float:
-    """A gait-cycle duration in :data:`PERIOD_RANGE_S`, s; ``expected ..., got ...`` otherwise."""
-    lo, hi = PERIOD_RANGE_S
-    try:
-        p = float(period_s)
-    except (TypeError, ValueError):
-        p = float("nan")
-    if not (math.isfinite(p) and lo <= p <= hi):
-        raise ParameterError(f"{where}: period: expected a gait cycle of {lo:g} to {hi:g} s, got "
-                             f"{period_s!r} s")
-    return p
+def check_period(period_s, name: str = "period") -> float:
+    """A gait-cycle duration in :data:`PERIOD_RANGE_S`, s: the gait package's one check
+    (:func:`exo_gait_player.reference.check_period`), with ``name`` naming the input."""
+    return _check_gait_period(period_s, name)
 
 
 class WindowUnit(enum.Enum):
