@@ -8,5 +8,7 @@ gait_player:
     cycles: 1               # gait cycles to play
     rate_hz: 100.0          # Hz, desired-trajectory rate (the paper's 0.01 s sampling)
     start_time_s: 0.0       # s, clock time of phase 0 of the first cycle; with use_sim_time
-                            # false (real time), 0 = start-up time + realtime_lead_s
-    realtime_lead_s: 3.0    # s, real time only: time for every node to connect before phase 0
+                            # false (real time), 0 = once wait_for_topics hold, + realtime_lead_s
+    realtime_lead_s: 1.0    # s, real time only: from "every subscriber is there" to phase 0
+    wait_for_topics: [""]   # real time only: "/topic=count" subscriber counts before phase 0
+                            # ([""] = none; exo-bringup waits for the plant, controller, recorder)

@@ -196,7 +196,7 @@ def test_realtime_mode_runs(tmp_path, ros_domain):
     from exo_bringup.bringup import main as bringup
 
     assert bringup(["--controller", "ct", "--mode", "realtime", "--bag-dir", str(tmp_path),
-                    "--domain-id", str(ros_domain), "--no-analyze", "--realtime-lead", "2.5"]) == 0
+                    "--domain-id", str(ros_domain), "--no-analyze"]) == 0
     bag = next(p for p in tmp_path.iterdir() if p.is_dir())
     run = load_bag(bag)
     kinds = [e["event"] for e in run.events]

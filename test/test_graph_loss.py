@@ -98,7 +98,11 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
     assert counts["/exo_controller/controller_state"] == n // 10 + 1
     assert counts["/clock"] == n // 10 + 1 + (n % 10 != 0)
     rec = recording(bag)
-    assert rec["lost_total"] == 0, {t: c for t, c in rec["topics"].items() if c["lost"]}
+    # every stream complete; parameter events a node publishes while it is still being discovered
+    # (its start-up declarations) may precede the match with the recorder (run-time changes are
+    # recorded: test_switch_law_at_run_time)
+    lost = {t: c for t, c in rec["topics"].items() if c["lost"] and t != "/parameter_events"}
+    assert not lost, lost
     fin = [e for e in load_bag(bag).events if e["event"] == "finished"][-1]
     assert fin["flow_control"] and fin["recorder_waits"] >= 1 and fin["recorder_wait_s"] >= 2.0
     assert fin["safe_steps"] == 0 and fin["steps"] == n

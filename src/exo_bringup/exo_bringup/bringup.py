@@ -192,8 +192,11 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         player["reference_file"] = str(Path(args.trajectory).resolve())
     else:
         player["speed_m_s"] = float(args.speed)
-    if not lockstep:  # real time: phase 0 a little in the future, so every node is up
-        player["start_time_s"] = time.time() + args.realtime_lead
+    if not lockstep:  # real time: phase 0 once the plant, controller and recorder listen, + the lead
+        player["realtime_lead_s"] = float(args.realtime_lead)
+        # the plant starts its clock at phase 0: everything it waits for must be there first
+        player["wait_for_topics"] = ["/gait_reference=3"] + [w for w in PLANT["wait_for_topics"].default
+                                                             if not w.startswith("/clock")]
     plant = {"mode": args.mode, "subject": args.subject, "control_rate_hz": float(args.control_rate),
              "seed": args.seed, "pelvis": args.pelvis}
     if args.initial_offset_deg:
@@ -293,12 +296,18 @@ class Graph:
 
 def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, env: dict) -> RunResult:
     """One run of the four-node graph, stopped in order; the outcome of every node."""
-    overrides = _overrides(args, controller, bag_dir)
-    overrides["recorder"]["settings_json"] = json.dumps(_settings(args, controller, files,
-                                                                  overrides["exo_controller"]))
+    settings = json.dumps(_settings(args, controller, files, _overrides(args, controller, bag_dir)["exo_controller"]))
     run_params = log_dir / f"{controller}_run_parameters.yaml"
-    run_params.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in overrides.items()},
-                                         sort_keys=False))
+
+    def write_run_params() -> None:
+        # this run's choices, as the last parameter file; written again once the recorder is
+        # up, so that a real-time phase 0 (now + --realtime-lead) is counted from then
+        overrides = _overrides(args, controller, bag_dir)
+        overrides["recorder"]["settings_json"] = settings
+        run_params.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in overrides.items()},
+                                             sort_keys=False))
+
+    write_run_params()
     extra = [str(Path(p).resolve()) for p in args.params_file]
     graph = Graph(env, log_dir, controller, args.stop_timeout)
     result = RunResult(controller, bag_dir, 0.0, graph.outcomes)
@@ -309,6 +318,7 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
             graph.start(table, [str(config_path(table.params_file)), *extra, str(run_params)])
             if table is RECORDER:  # the recorder hears everything the others publish, from their start
                 _wait_recording(graph, args.timeout)
+                write_run_params()
         (log_dir / f"{controller}_pids.txt").write_text(
             "".join(f"{n}={p.pid}\n" for n, p in graph.procs.items()))
         deadline = time.monotonic() + args.timeout
@@ -398,7 +408,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--control-rate", type=float, default=1000.0, metavar="HZ")
     p.add_argument("--pelvis", choices=("held", "prescribed"), default="held")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--realtime-lead", type=float, default=3.0, help="s until phase 0 in real-time mode")
+    p.add_argument("--realtime-lead", type=float, default=1.0,
+                   help="real time: s from 'every node is connected' to phase 0")
     p.add_argument("--params-file", action="append", default=[], help="extra ROS parameter file(s)")
     p.add_argument("--bag-dir", type=Path, default=Path("bags"), help="where the bags go (default bags/)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")

@@ -47,22 +47,47 @@ class GaitPlayer(Node):
             from .default import default_reference
 
             self.reference = default_reference(speed, extrapolate=True)
-        if start <= 0 and not self.get_parameter("use_sim_time").value:
-            start = time.time() + lead
-        self.epoch_ns = int(round(start * 1e9))
+        self.wall = not self.get_parameter("use_sim_time").value
+        self.lead = lead
+        self.wait_for = [(t, int(c or 1)) for t, _, c in (e.partition("=") for e in p["wait_for_topics"] if e)]
+        self.epoch_ns: int | None = None
+        if not (start <= 0 and self.wall):  # a given phase 0 (simulated time: 0 is the clock's start)
+            if self.wall and start < time.time():
+                self.get_logger().warning(
+                    f"phase 0 (start_time_s {start:.3f}) was {time.time() - start:.2f} s ago: the samples "
+                    f"since then go out at once, before subscribers may have connected")
+            self.epoch_ns = int(round(start * 1e9))
         self.dt_ns = int(round(1e9 / self.rate_hz))
         self.n_samples = max(1, math.ceil(self.cycles * self.reference.period * self.rate_hz - 1e-9))
         self.next_k = 0
         self.ref_pub = self.create_publisher(String, REFERENCE, LATCHED_QOS)
-        self.ref_pub.publish(String(data=encode_broadcast(self.reference, self.epoch_ns, self.cycles,
-                                                          self.rate_hz)))
         self.pub = self.create_publisher(JointState, DESIRED, STREAM_QOS)
         self.timer = self.create_timer(1.0 / self.rate_hz, self.on_timer)
         self.get_logger().info(
             f"playing {self.cycles} cycle(s) of {self.reference.period:.3f} s at {self.rate_hz:g} Hz "
             f"({self.n_samples} samples) from {self.reference.source[:60]!r}")
+        if self.epoch_ns is not None:
+            self.announce()
+        else:  # wall clock, phase 0 = once the subscribers are there + realtime_lead_s
+            self.ready_timer = self.create_timer(0.02, self.on_ready_check)
+
+    def announce(self) -> None:
+        """Publish the reference and its time origin (latched): the run is on."""
+        self.ref_pub.publish(String(data=encode_broadcast(self.reference, self.epoch_ns, self.cycles,
+                                                          self.rate_hz)))
+
+    def on_ready_check(self) -> None:
+        if self.epoch_ns is not None:
+            return
+        if all(self.count_subscribers(t) >= c for t, c in self.wait_for):
+            self.epoch_ns = time.time_ns() + int(round(self.lead * 1e9))
+            self.destroy_timer(self.ready_timer)
+            self.get_logger().info(f"subscribers ready; phase 0 in {self.lead:g} s")
+            self.announce()
 
     def on_timer(self) -> None:
+        if self.epoch_ns is None:
+            return
         now = self.get_clock().now().nanoseconds
         while self.next_k < self.n_samples and self.epoch_ns + self.next_k * self.dt_ns <= now:
             k = self.next_k

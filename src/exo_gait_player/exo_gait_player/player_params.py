@@ -5,6 +5,16 @@ from __future__ import annotations
 
 from exo_ros_common.params import NodeParameters, ParamSpec, integer, number
 
+
+def _wait_check(v):
+    for e in v:
+        if e == "":
+            continue
+        topic, _, count = str(e).partition("=")
+        if not topic.startswith("/") or not (count or "1").isdigit():
+            return f"expected entries '/topic=count', got {e!r}"
+    return None
+
 PLAYER = NodeParameters(
     node="gait_player", executable="exo-gait-player", package="exo_gait_player",
     module="exo_gait_player.entry:gait_player", params_file="gait_player.yaml", specs=(
@@ -15,7 +25,10 @@ PLAYER = NodeParameters(
         ParamSpec("cycles", 1, "number of gait cycles to play", integer(lo=1, hi=100_000)),
         ParamSpec("rate_hz", 100.0, "desired-trajectory rate, Hz", number(lo=1.0, hi=10_000.0, unit="Hz")),
         ParamSpec("start_time_s", 0.0, "clock time of phase 0 of the first cycle, s; on the wall clock "
-                  "(use_sim_time false) 0 means now + realtime_lead_s", number(lo=0.0, unit="s")),
-        ParamSpec("realtime_lead_s", 3.0, "wall-clock runs: seconds from start-up to phase 0, so that every "
-                  "node is connected", number(lo=0.0, hi=600.0, unit="s")),
+                  "(use_sim_time false) 0 means: once wait_for_topics are satisfied, + realtime_lead_s",
+                  number(lo=0.0, unit="s")),
+        ParamSpec("realtime_lead_s", 1.0, "wall-clock runs: seconds from 'every subscriber is there' to "
+                  "phase 0 (time for the plant to start its clock)", number(lo=0.0, hi=600.0, unit="s")),
+        ParamSpec("wait_for_topics", [""], "wall-clock runs: topic=count subscriber counts to wait for before "
+                  "announcing phase 0 ([''] = none)", _wait_check),
     ))
