@@ -23,7 +23,8 @@ TORQUE = np.array([10.0, -5.0, 2.0, 8.0, -4.0, 1.0])        # N m, constant
 
 
 def write_bag(path, *, cycles=1, settings=None, drop_desired=(), drop_states=(), names=None,
-              nan_states=(), extra_topic=False, desired=True, state=True, second_cycle_sine=False):
+              nan_states=(), extra_topic=False, desired=True, state=True, second_cycle_sine=False,
+              references=None, safe_states=(), events=()):
     """A bag like the plant's: 1 kHz states (q_d + offset), 100 Hz desired, the reference."""
     T = REF.period
     settings = settings or {"controller": "pd", "subject": "M01", "speed_m_s": 1.2, "mode": "lockstep",
@@ -31,7 +32,12 @@ def write_bag(path, *, cycles=1, settings=None, drop_desired=(), drop_states=(),
                             "effort_convention": "joint_states effort = torque held over the control period ending at the stamp"}
     with BagWriter(path, settings={**settings, "settings_json": json.dumps(settings)}) as w:
         ch_ref = w.add_topic("/gait_reference", "std_msgs/msg/String")
-        w.write(ch_ref, encode_string(encode_broadcast(REF, 0, cycles, 100.0)), 1)
+        for i, text in enumerate(references or [encode_broadcast(REF, 0, cycles, 100.0)]):
+            w.write(ch_ref, encode_string(text), 1 + i)
+        if events:
+            ch_e = w.add_topic("/exo_sim/events", "std_msgs/msg/String")
+            for i, e in enumerate(events):
+                w.write(ch_e, encode_string(json.dumps(e)), 2 + i)
         if desired:
             ch_d = w.add_topic("/desired_joint_states", "sensor_msgs/msg/JointState")
             for k in range(int(np.ceil(cycles * T / 0.01 - 1e-9))):
@@ -54,9 +60,11 @@ def write_bag(path, *, cycles=1, settings=None, drop_desired=(), drop_states=(),
                     pos[2] = float("nan")
                 nm = list(COORDINATE_NAMES) if names is None or k % 2 else names
                 order = [list(COORDINATE_NAMES).index(n) for n in nm]
+                tau = np.zeros(6) if k in safe_states else TORQUE
                 vals = [np.array(pos)[order], np.array([0.0, *qd, 0.0, 0.0])[order],
-                        np.array([0.0, *TORQUE, 0.0, 0.0])[order]]
-                w.write(ch_s, encode_joint_state(k * 1_000_000, nm, *vals), 10_000 + k)
+                        np.array([0.0, *tau, 0.0, 0.0])[order]]
+                w.write(ch_s, encode_joint_state(k * 1_000_000, nm, *vals,
+                                                 frame_id="safe_torque" if k in safe_states else ""), 10_000 + k)
         if extra_topic:
             ch_x = w.add_topic("/cmd_vel", "geometry_msgs/msg/Twist")
             w.write(ch_x, b"\x00\x01\x00\x00" + bytes(48), 5)
@@ -156,3 +164,39 @@ def test_cli_outputs(tmp_path, capsys):
                  "joint_bars_sampled_1000Hz.png", "tradeoff_sampled_1000Hz.png"):
         assert (tmp_path / "o" / name).is_file(), name
     assert "| M01 (1.2 m/s) | PD |" in capsys.readouterr().out
+
+
+def test_the_first_valid_reference_is_used_and_bad_ones_reported(tmp_path):
+    good = encode_broadcast(REF, 0, 1, 100.0)
+    for refs, bad_index in (([good, "not a reference"], 2), (["{broken", good], 1)):
+        path = write_bag(tmp_path / f"b{bad_index}", references=refs)
+        rows, _, problems = analyze_bags([path])
+        assert rows and rows[0]["rmse_l_hip_deg"] == pytest.approx(1.0, abs=1e-9)
+        assert any(f"reference {bad_index} of 2 on /gait_reference unreadable, ignored" in p
+                   for p in problems[str(path)]), problems
+
+
+def test_safe_torque_samples_counted_and_metrics_without_them(tmp_path):
+    """States under the safe torque (frame_id "safe_torque", zero torque here): counted, and the
+    commanded_* metrics leave them out (then every torque is TORQUE exactly)."""
+    path = write_bag(tmp_path / "b", safe_states=range(300, 520))
+    (r,), _, problems = analyze_bags([path])
+    assert r["safe_torque_samples"] > 0
+    assert any("under the safe torque" in p for p in problems[str(path)])
+    assert r["torque_rms_nm"] < np.abs(TORQUE).mean() - 0.1           # zeros in the total ...
+    assert r["commanded_torque_rms_nm"] == pytest.approx(np.abs(TORQUE).mean(), abs=1e-12)  # ... not here
+    assert r["commanded_rmse_deg"] == pytest.approx(np.abs(OFFSET_DEG).mean(), abs=1e-9)
+    (clean,), _, _ = analyze_bags([write_bag(tmp_path / "c")])
+    assert clean["safe_torque_samples"] == 0 and clean["commanded_rmse_deg"] == clean["rmse_deg"]
+
+
+def test_losses_are_reported(tmp_path):
+    n = int(np.ceil(REF.period / 0.001 - 1e-9)) + 1
+    events = [{"event": "finished", "t_s": 1.0, "steps": n - 1 + 4},     # 4 states more than recorded
+              {"event": "recording", "t_s": 0.0, "topics": {"/joint_states": {"received": n, "lost": 4},
+                                                           "/clock": {"received": 10, "lost": 0}}}]
+    path = write_bag(tmp_path / "b", events=events)
+    _, _, problems = analyze_bags([path])
+    text = "\n".join(problems[str(path)])
+    assert "the recorder lost 4 message(s) (publishers' sequence numbers): /joint_states 4" in text
+    assert f"/joint_states: 4 of the {n + 4} states the plant published are not in the bag" in text

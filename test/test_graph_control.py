@@ -143,6 +143,9 @@ def test_dead_controller_gets_safe_torque_to_the_end(tmp_path, ros_domain):
     np.testing.assert_allclose(js.effort[first + 1:, legs], -20.0 * js.velocity[first:-1, legs], atol=1e-9)
     rows, _, problems = analyze_bags([bag])
     assert rows and any("command timeout" in p for p in problems[str(bag)])
+    r = rows[0]  # the cycle is reported with and without its safe-torque samples
+    assert r["safe_torque_samples"] > 0 and r["commanded_rmse_deg"] is not None
+    assert r["commanded_rmse_deg"] != r["rmse_deg"]
 
 
 def test_killed_recorder_leaves_a_recoverable_bag(tmp_path, ros_domain):

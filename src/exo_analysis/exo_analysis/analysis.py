@@ -49,6 +49,11 @@ class CycleRow(TrialRow):
     samples: int = 0
     coverage: float = 0.0
     safe_torque_samples: int = 0
+    #: the metrics over the commanded samples only (None if the cycle had no safe-torque sample:
+    #: then they are the metrics)
+    metrics_commanded: object | None = None
+
+    COMMANDED_KEYS = ("rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm")
 
     def to_dict(self) -> dict:
         head = self._head()
@@ -58,6 +63,9 @@ class CycleRow(TrialRow):
                "cycle": self.cycle, "seed": self.seed, "samples": self.samples,
                "coverage": self.coverage, "safe_torque_samples": self.safe_torque_samples}
         out.update(self._tail())
+        m = self.metrics_commanded if self.metrics_commanded is not None else self.metrics
+        for k in self.COMMANDED_KEYS:
+            out[f"commanded_{k}"] = None if m is None else getattr(m, k)
         return out
 
 
@@ -122,11 +130,19 @@ def load_bag(path, topics: Topics = Topics()) -> BagRun:
             run.problems.append(f"missing stream: no {what} messages on {topic}")
     from exo_gait_player.reference import decode_broadcast
 
-    for _, data in bag.raw.get(topics.reference, [])[-1:]:
+    refs = bag.raw.get(topics.reference, [])
+    for i, (_, data) in enumerate(refs):  # the first valid one (a later bad one does not replace it)
         try:
-            run.reference, run.epoch_ns, run.cycles = decode_broadcast(decode_string(data))
+            decoded = decode_broadcast(decode_string(data))
         except ExoError as exc:
-            run.problems.append(f"reference on {topics.reference} unreadable: {exc}")
+            run.problems.append(f"reference {i + 1} of {len(refs)} on {topics.reference} unreadable, "
+                                f"ignored: {exc}")
+            continue
+        if run.reference is None:
+            run.reference, run.epoch_ns, run.cycles = decoded
+        else:
+            run.problems.append(f"reference {i + 1} of {len(refs)} on {topics.reference} ignored: the "
+                                f"first valid one is used")
     if run.reference is None:
         run.problems.append(f"no reference on {topics.reference}: the whole run is one cycle")
     for _, data in bag.raw.get(topics.events, []):
@@ -140,6 +156,19 @@ def load_bag(path, topics: Topics = Topics()) -> BagRun:
         else:
             run.problems.append(f"event on {topics.events} ignored: expected a JSON object with an "
                                 f"'event' name, got {str(event)[:80]}")
+    recording = [e for e in run.events if e.get("event") == "recording"]
+    if recording and isinstance(recording[-1].get("topics"), dict):
+        lost = {t: c.get("lost") for t, c in recording[-1]["topics"].items()
+                if isinstance(c, dict) and c.get("lost")}
+        if lost:
+            run.problems.append(f"the recorder lost {sum(lost.values())} message(s) (publishers' sequence numbers): "
+                            + ", ".join(f"{t} {n}" for t, n in lost.items()))
+    fin = [e for e in run.events if e.get("event") == "finished" and "steps" in e]
+    if fin and run.state is not None:
+        published = int(_number(fin[-1].get("steps"), -1)) + 1
+        if published > run.state.count:
+            run.problems.append(f"{run.state.topic}: {published - run.state.count} of the {published} states the "
+                            f"plant published are not in the bag")
     return run
 
 
@@ -345,8 +374,13 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
             problems.append(f"cycle {c}: {sel.size} of {expected(c)} samples ({coverage:.0%}); metrics "
                             f"over what is there")
         n_safe = int(safe_at[sel].sum())
+        commanded = None
         if n_safe:
-            problems.append(f"cycle {c}: {n_safe} samples under the safe torque (no command)")
+            problems.append(f"cycle {c}: {n_safe} samples under the safe torque (no command); "
+                            f"commanded_* columns: the metrics without them")
+            keep = ~safe_at[sel]
+            if keep.any() and not diverged:
+                commanded = trial_metrics(err_all[sel][keep][None], tau_at[sel][keep][None], t_c[keep], T).row(0)
         law = controller
         if len(law_changes) > 1:
             start_ns = run.epoch_ns + int(c * T * 1e9)
@@ -362,7 +396,7 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
             # as the offline runner: a diverged cycle has no metrics
             metrics=None if diverged else met.row(0),
             bag=str(run.path), cycle=c, samples=int(sel.size), coverage=coverage,
-            safe_torque_samples=n_safe))
+            safe_torque_samples=n_safe, metrics_commanded=commanded))
         if c == 0:
             traces[(condition, law, mode_label)] = {
                 "t": t_c, "q_deg": model_to_clinical_deg(q_at[sel]),

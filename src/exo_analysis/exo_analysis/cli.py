@@ -46,17 +46,35 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _unwritable(out: Path) -> str | None:
+    """Why ``out`` cannot be the output folder, or None (it is created, empty, if it can be)."""
+    if out.exists() and not out.is_dir():
+        return "expected a folder for the results, got an existing file"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".exo_analyze_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        return f"expected a writable folder, got {exc.strerror or exc}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     from exo_sim import report
     from exo_sim.experiment import summarize
 
     args = _parser().parse_args(argv)
+    out = args.out or (args.bags[0].resolve().parent / "analysis")
+    reason = _unwritable(out)
+    if reason:  # found before reading any bag
+        print(f"exo-analyze: --out {out}: {reason}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     topics = Topics(args.state_topic, args.desired_topic, args.reference_topic, args.events_topic)
     rows, traces, problems = analyze_bags(args.bags, topics, effort_lag_s=args.effort_lag,
                                           max_gap_s=args.max_gap)
     summaries = summarize(rows) if rows else []
-    out = args.out or (args.bags[0].resolve().parent / "analysis")
     files = []
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(report.to_json({"bags": [str(b) for b in args.bags],

@@ -56,7 +56,11 @@ def main(argv: list[str] | None = None) -> int:
                 raise ExoError(f"--urdf: expected exactly one subject, got {len(models)}")
             from .urdf import save_urdf
 
-            save_urdf(models[0], args.urdf)
+            try:
+                save_urdf(models[0], args.urdf)
+            except OSError as exc:
+                raise ExoError(f"--urdf {args.urdf}: expected a writable file path, got "
+                               f"{exc.strerror or exc}") from None
     except ExoError as exc:
         print(f"exo-model: error: {exc}", file=sys.stderr)
         return 2
