@@ -210,3 +210,18 @@ def test_constructor_validates():
         GaitReference(np.zeros((6, 3)), 0.0, source="s")
     with pytest.raises(ParameterError, match="coefficients"):
         GaitReference(np.full((6, 3), np.nan), 1.0, source="s")
+
+
+def test_the_one_time_kernel_equals_the_series(rng):
+    """GaitReference.evaluate(float) takes the fast kernel (fourier.SeriesKernel); it equals the
+    general evaluate_series to rounding, at any time (negative and many cycles later too)."""
+    from exo_gait_player.default import default_reference
+    from exo_gait_player.fourier import evaluate_series
+
+    for speed in (1.1, 1.2, 1.6):
+        ref = default_reference(speed)
+        for t in rng.uniform(-5.0, 50.0, 300):
+            fast = ref.evaluate(float(t))
+            slow = evaluate_series(ref.coefficients, ref.period, np.array(t))
+            for f, s in zip(fast, slow):
+                np.testing.assert_allclose(f, s, rtol=1e-13, atol=1e-12)

@@ -38,7 +38,8 @@ from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.interfaces import (CONTROL_QOS, EVENTS, EVENTS_QOS, LATCHED_QOS, REFERENCE,
                                        STATE, STREAM_QOS, command_layout, commands_topic,
                                        controller_state_topic)
-from exo_ros_common.messages import NameMap, stamp_ns
+from exo_ros_common.messages import NameMap, time_msg
+from exo_ros_common.wire import JointStateDecoder
 from exo_ros_common.node_main import declare_all, run
 
 from .controller_params import CONTROLLER
@@ -79,7 +80,8 @@ class Controller(Node):
         self.create_subscription(String, REFERENCE, self.on_reference, LATCHED_QOS)
         # the latest state only: after a stall the controller answers the current state, never
         # a backlog of stale ones (the plant would drop them)
-        self.create_subscription(JointState, STATE, self.on_state, CONTROL_QOS)
+        self.decoder = JointStateDecoder()
+        self.create_subscription(JointState, STATE, self.on_state, CONTROL_QOS, raw=True)
         self.get_logger().info(f"law {self.law_name}, model {self.model.subject.name}, "
                                f"commands on {commands_topic(name)}")
         self.law_event()
@@ -122,26 +124,28 @@ class Controller(Node):
             msg, self.pending = self.pending, None
             self.on_state(msg)
 
-    def on_state(self, msg: JointState) -> None:
+    def on_state(self, data: bytes) -> None:
+        """A measured state (serialized JointState, decoded by exo_ros_common.wire)."""
         if self.reference is None:
-            self.pending = msg  # answered when the reference arrives
+            self.pending = data  # answered when the reference arrives
             return
         try:
-            qa, qda = self.names.pick(msg)
-            ns = stamp_ns(msg.header.stamp)
+            view = self.decoder.decode(data)
+            qa, qda = self.names.pick_arrays(view.names, view.position, view.velocity)
+            ns = view.stamp_ns
             self.last_stamp_ns = ns
             t = (ns - self.epoch_ns) * 1e-9
-            q_d, qd_d, qdd_d = (x for x in self.reference.evaluate(t))
+            q_d, qd_d, qdd_d = self.reference.evaluate(t)
             pel = self.reference.pelvis_acceleration(t) if self.pelvis == "prescribed" else None
             tau = self.laws[self.law_name](qa, qda, q_d, qd_d, qdd_d, pel)
-        except ExoError as exc:  # MessageError, NonFiniteError, ...: skip this message
+        except ExoError as exc:  # WireError, MessageError, NonFiniteError, ...: skip this message
             self.bad_messages += 1
             self.get_logger().error(f"skipping state: {exc}", throttle_duration_sec=1.0)
             return
         self.cmd_pub.publish(Float64MultiArray(layout=command_layout(ns), data=tau[self.order].tolist()))
         self.answered += 1
         if (self.answered - 1) % self.state_every == 0:
-            self.state_pub.publish(self._state_msg(msg.header.stamp, t, q_d, qd_d, qdd_d, qa, qda, tau))
+            self.state_pub.publish(self._state_msg(time_msg(ns), t, q_d, qd_d, qdd_d, qa, qda, tau))
 
     def _state_msg(self, stamp, t, q_d, qd_d, qdd_d, qa, qda, tau) -> JointTrajectory:
         o = self.order

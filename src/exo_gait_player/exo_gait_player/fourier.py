@@ -110,6 +110,43 @@ def evaluate_series(coefficients, period: float, t):
     return q, qd, qdd
 
 
+class SeriesKernel:
+    """:func:`evaluate_series` at one time t (a float), several times faster: the weights of
+    q, qd and qdd on [1, cos(k w t), sin(k w t)] are laid out once as one (2H + 1, 3k) matrix, so
+    an evaluation is two ufuncs on H values and one small matrix product (the control loop's
+    per-step reference). Tested against :func:`evaluate_series` to rounding.
+
+    Parameters
+    ----------
+    coefficients : ndarray, shape (k, 2H + 1)
+    period : float
+        s.
+    """
+
+    __slots__ = ("period", "kw", "W", "k")
+
+    def __init__(self, coefficients, period: float):
+        c = np.asarray(coefficients, dtype=float)
+        h = (c.shape[1] - 1) // 2
+        self.period = float(period)
+        self.k = c.shape[0]
+        self.kw = 2.0 * np.pi / self.period * np.arange(1, h + 1)
+        a, b = c[:, 1:h + 1].T, c[:, h + 1:].T                      # (H, k)
+        kw = self.kw[:, None]
+        zeros = np.zeros((1, self.k))
+        # rows: 1, cos(k w t) (H), sin(k w t) (H); columns: q (k), qd (k), qdd (k)
+        self.W = np.block([[c[:, :1].T, zeros, zeros],
+                           [a, b * kw, -a * kw ** 2],
+                           [b, -a * kw, -b * kw ** 2]])
+
+    def at(self, t: float):
+        """(q, qd, qdd) at time ``t`` (s), each (k,)."""
+        arg = self.kw * (float(t) % self.period)
+        v = np.concatenate(((1.0,), np.cos(arg), np.sin(arg))) @ self.W
+        k = self.k
+        return v[:k], v[k:2 * k], v[2 * k:]
+
+
 def evaluate_many(coefficients, periods, t: float):
     """Several series of the same layout at one time t: the hot path of batch simulation.
 

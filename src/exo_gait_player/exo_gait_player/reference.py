@@ -37,7 +37,7 @@ from exo_dynamics.joints import (JOINT_NAMES, clinical_deg_to_model, clinical_ra
                                  model_rate_to_clinical_deg, model_to_clinical_deg)
 
 from .errors import GaitDataError, ParameterError, file_error
-from .fourier import evaluate_series
+from .fourier import SeriesKernel, evaluate_series
 
 __all__ = ["GaitReference", "FORMAT", "FORMAT_VERSION", "COEFFICIENTS_LAYOUT", "PERIOD_RANGE_S",
            "check_period"]
@@ -130,7 +130,7 @@ class GaitReference:
 
     __slots__ = ("_coefficients", "_period", "_source", "_settings", "_cycle_percent",
                  "_mean_cycle_deg", "_sd_cycle_deg", "_n_cycles", "_pelvis", "_metadata",
-                 "_frozen")
+                 "_kernel", "_frozen")
 
     def __init__(self, coefficients, period, *, source: str, settings=None, cycle_percent=None,
                  mean_cycle_deg=None, sd_cycle_deg=None, n_cycles: int = 0,
@@ -171,6 +171,7 @@ class GaitReference:
         self._n_cycles = int(n_cycles)
         self._pelvis = None if pel is None else _readonly(pel)
         self._metadata = _jsonable(dict(metadata or {}))
+        self._kernel = SeriesKernel(self._coefficients, period)  # the one-time fast path
         self._frozen = True
 
     def __setattr__(self, name, value):
@@ -259,6 +260,8 @@ class GaitReference:
         q, qd, qdd : ndarray, each of shape ``t.shape + (6,)``
             rad, rad/s, rad/s^2, ``JOINT_NAMES`` order.
         """
+        if isinstance(t, (float, int)) and not isinstance(t, bool):  # one time: the fast kernel
+            return self._kernel.at(t)
         return evaluate_series(self._coefficients, self._period, t)
 
     def evaluate_clinical_deg(self, t):

@@ -46,27 +46,33 @@ class NameMap:
     def __init__(self, wanted: Sequence[str]):
         self.wanted = tuple(wanted)
         self._names: tuple | None = None
-        self._index: list[int] | None = None
+        self._index: np.ndarray | None = None
 
-    def index(self, names: Sequence[str]) -> list[int]:
+    def index(self, names: Sequence[str]) -> np.ndarray:
+        if names is self._names:  # the decoder hands the same tuple for the same name list
+            return self._index
         names = tuple(names)
         if names != self._names:
             missing = [w for w in self.wanted if w not in names]
             if missing:
                 raise MessageError(f"JointState: expected joints {list(self.wanted)}, missing {missing} "
                                    f"(got names {list(names)})")
-            self._names, self._index = names, [names.index(w) for w in self.wanted]
+            self._names, self._index = names, np.array([names.index(w) for w in self.wanted])
         return self._index
 
     def pick(self, msg: JointState, need_velocity: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(position, velocity) of the wanted joints; raises MessageError on a malformed message."""
-        idx = self.index(msg.name)
-        n = len(msg.name)
-        if len(msg.position) != n or (need_velocity and len(msg.velocity) != n):
+        return self.pick_arrays(msg.name, msg.position, msg.velocity, need_velocity)
+
+    def pick_arrays(self, names, position, velocity, need_velocity: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`pick` on a message's fields (e.g. an :class:`exo_ros_common.wire.JointStateView`)."""
+        idx = self.index(names)
+        n = len(names)
+        if len(position) != n or (need_velocity and len(velocity) != n):
             raise MessageError(f"JointState: expected {n} positions and velocities for {n} names, got "
-                               f"{len(msg.position)} and {len(msg.velocity)}")
-        q = np.asarray(msg.position, dtype=float)[idx]
-        v = np.asarray(msg.velocity, dtype=float)[idx] if need_velocity else np.zeros(len(idx))
+                               f"{len(position)} and {len(velocity)}")
+        q = np.asarray(position, dtype=float)[idx]
+        v = np.asarray(velocity, dtype=float)[idx] if need_velocity else np.zeros(len(idx))
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             raise MessageError(f"JointState: expected finite positions and velocities, got {q} {v}")
         return q, v

@@ -39,12 +39,13 @@ from std_msgs.msg import Float64MultiArray, String
 
 from exo_dynamics import ExoModel
 from exo_dynamics.errors import ExoError
-from exo_dynamics.joints import JOINT_NAMES
+from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES
 from exo_ros_common.interfaces import (CLOCK, CLOCK_QOS, CONTROL_QOS, EVENTS, EVENTS_QOS, LATCHED_QOS,
                                        PROGRESS, PROGRESS_QOS, REFERENCE, STATE, STREAM_QOS,
                                        command_stamp, commands_topic)
-from exo_ros_common.messages import joint_state, stamp_ns, time_msg
+from exo_ros_common.messages import stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
+from exo_ros_common.wire import JointStateEncoder
 
 from .plant import EFFORT_CONVENTION, SteppedPlant, initial_offsets_deg
 from .plant_params import PLANT, parse_wait
@@ -86,6 +87,7 @@ class PlantSimulator(Node):
         self.epoch_ns = 0
         self.exit_code = 0
         self.finish_wall: float | None = None
+        self.encoder = JointStateEncoder(COORDINATE_NAMES)
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, STATE, STREAM_QOS)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
@@ -101,8 +103,9 @@ class PlantSimulator(Node):
 
     # ------------------------------------------------------------------ the stepper's sink
     def state(self, stamp, names, position, velocity, effort, safe: bool) -> None:
-        self.state_pub.publish(joint_state(stamp, names, position, velocity, effort,
-                                           "safe_torque" if safe else ""))
+        # serialized here (exo_ros_common.wire): a tenth of rclpy's message building + serialising
+        self.state_pub.publish(self.encoder.encode(stamp, position, velocity, effort,
+                                                   "safe_torque" if safe else ""))
 
     def clock(self, stamp) -> None:
         self.clock_pub.publish(ClockMsg(clock=time_msg(stamp)))
@@ -146,7 +149,7 @@ class PlantSimulator(Node):
         while n < 20 or (time.perf_counter() - t0 < 0.1 and n < 500):
             probe.advance(np.zeros(6))
             names, pos, vel, eff = probe.joint_state()
-            joint_state(0, names, pos, vel, eff)
+            self.encoder.encode(0, pos, vel, eff)
             n += 1
         cost = (time.perf_counter() - t0) / n
         period = 1.0 / self.rate
