@@ -114,16 +114,16 @@ def test_dead_controller_gets_safe_torque_to_the_end(tmp_path, ros_domain):
     from std_msgs.msg import Float64MultiArray
 
     bag = tmp_path / "bag"
-    with Graph(ros_domain, tmp_path) as g:
+    with Graph(ros_domain, tmp_path) as g, client_node(ros_domain, "test_watch") as (node, ex):
+        commands = []
+        sub = watch(node, "/exo_controller/commands", Float64MultiArray, commands)
         g.start("recorder", bag_dir=str(bag))
         g.start("controller")
-        g.start("player", cycles=1)
+        g.start("player", cycles=2)
+        spin_until(ex, lambda: sub.get_publisher_count() >= 1, "the test to hear the controller")
         g.start("plant", command_timeout_s=0.3, safe_torque="damping", safe_damping=20.0)
-        commands = []
-        with client_node(ros_domain, "test_watch") as (node, ex):
-            watch(node, "/exo_controller/commands", Float64MultiArray, commands)
-            spin_until(ex, lambda: len(commands) >= 50, "50 commands")
-            g.stop("controller", signal.SIGKILL)
+        spin_until(ex, lambda: len(commands) >= 50, "50 commands")
+        g.stop("controller", signal.SIGKILL)
         assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")
         for key in ("player", "recorder"):
             assert g.stop(key)[0] == 0
@@ -161,10 +161,11 @@ def test_killed_recorder_leaves_a_recoverable_bag(tmp_path, ros_domain):
         g.start("recorder", bag_dir=str(bag), flush_period_s=flush)
         g.start("controller")
         g.start("player", cycles=4)
-        g.start("plant", record_timeout_s=1.0)
         acks = []
         with client_node(ros_domain, "test_watch") as (node, ex):
-            watch(node, "/recorder/progress", TimeReference, acks)
+            sub = watch(node, "/recorder/progress", TimeReference, acks)
+            spin_until(ex, lambda: sub.get_publisher_count() >= 1, "the test to hear the recorder")
+            g.start("plant", record_timeout_s=1.0)
             spin_until(ex, lambda: acks and time.monotonic() - acks[0][0] > 5 * flush
                        and stamp_of_ref(acks[-1][1]) > 1.0e9,
                        "the recorder to acknowledge 1 s of states, over more than 5 flush periods")
@@ -228,10 +229,11 @@ def test_stalled_controller_comes_back_in_step(tmp_path, ros_domain):
         g.start("recorder", bag_dir=str(bag))
         g.start("controller")
         g.start("player", cycles=4)
-        g.start("plant", command_timeout_s=0.2)
         commands = []
         with client_node(ros_domain, "test_watch") as (node, ex):
-            watch(node, "/exo_controller/commands", Float64MultiArray, commands)
+            sub = watch(node, "/exo_controller/commands", Float64MultiArray, commands)
+            spin_until(ex, lambda: sub.get_publisher_count() >= 1, "the test to hear the controller")
+            g.start("plant", command_timeout_s=0.2)
             spin_until(ex, lambda: len(commands) >= 100, "100 commands")
         g.procs["controller"].send_signal(signal.SIGSTOP)
         g.wait_log("plant", "event command_timeout")

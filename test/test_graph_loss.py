@@ -54,20 +54,22 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
             g.wait_log("recorder", "recording ")  # subscribed before anyone publishes
             g.start("controller")
             g.start("player", cycles=cycles)
-            g.start("plant", record_timeout_s=60.0)
             acks = []
             with client_node(ros_domain, "test_watch") as (node, ex):
                 from exo_ros_common.interfaces import RECORD_QOS
 
-                node.create_subscription(TimeReference, "/recorder/progress",
-                                         lambda m: acks.append(m.time_ref.sec * 10 ** 9 + m.time_ref.nanosec),
-                                         RECORD_QOS)
+                sub = node.create_subscription(TimeReference, "/recorder/progress",
+                                               lambda m: acks.append(m.time_ref.sec * 10 ** 9 + m.time_ref.nanosec),
+                                               RECORD_QOS)
 
                 def spin_until(pred, what):
                     t0 = time.monotonic()
                     while not pred():
                         assert time.monotonic() - t0 < DEADLINE_S, f"timed out waiting for {what}"
                         ex.spin_once(timeout_sec=0.05)
+
+                spin_until(lambda: sub.get_publisher_count() >= 1, "the test to hear the recorder")
+                g.start("plant", record_timeout_s=60.0)
 
                 spin_until(lambda: acks and acks[-1] >= 300_000_000, "0.3 s of states recorded")
                 g.stop("player", signal.SIGKILL)                 # the player dies mid-run
