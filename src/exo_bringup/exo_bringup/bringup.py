@@ -187,7 +187,8 @@ def validate(args) -> dict:
 def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
     """This run's choices as ``{node: parameters}`` (one more parameter file, the last one)."""
     lockstep = args.mode == "lockstep"
-    player = {"use_sim_time": lockstep, "cycles": args.cycles}
+    # the player's samples must reach the recorder: it starts the run only once it is matched
+    player = {"use_sim_time": lockstep, "cycles": args.cycles, "wait_for_topics": ["/desired_joint_states=1"]}
     if args.trajectory:
         player["reference_file"] = str(Path(args.trajectory).resolve())
     else:

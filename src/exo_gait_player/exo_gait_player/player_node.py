@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 from sensor_msgs.msg import JointState
@@ -66,24 +67,29 @@ class GaitPlayer(Node):
         self.get_logger().info(
             f"playing {self.cycles} cycle(s) of {self.reference.period:.3f} s at {self.rate_hz:g} Hz "
             f"({self.n_samples} samples) from {self.reference.source[:60]!r}")
-        if self.epoch_ns is not None:
-            self.announce()
-        else:  # wall clock, phase 0 = once the subscribers are there + realtime_lead_s
-            self.ready_timer = self.create_timer(0.02, self.on_ready_check)
+        # the reference goes out (and with it the run can start) once the subscribers are there
+        self.ready_timer = self.create_timer(0.02, self.on_ready_check,  # wall time: before any /clock
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def announce(self) -> None:
         """Publish the reference and its time origin (latched): the run is on."""
         self.ref_pub.publish(String(data=encode_broadcast(self.reference, self.epoch_ns, self.cycles,
                                                           self.rate_hz)))
 
+    def _count(self, topic: str) -> int:
+        """Subscriptions matched to the player's own publisher of ``topic`` (what delivery needs),
+        else the graph's count of subscribers."""
+        own = {DESIRED: self.pub, REFERENCE: self.ref_pub}
+        return own[topic].get_subscription_count() if topic in own else self.count_subscribers(topic)
+
     def on_ready_check(self) -> None:
-        if self.epoch_ns is not None:
+        if not all(self._count(t) >= c for t, c in self.wait_for):
             return
-        if all(self.count_subscribers(t) >= c for t, c in self.wait_for):
+        self.destroy_timer(self.ready_timer)
+        if self.epoch_ns is None:  # wall clock: phase 0 = now + realtime_lead_s
             self.epoch_ns = time.time_ns() + int(round(self.lead * 1e9))
-            self.destroy_timer(self.ready_timer)
             self.get_logger().info(f"subscribers ready; phase 0 in {self.lead:g} s")
-            self.announce()
+        self.announce()
 
     def on_timer(self) -> None:
         if self.epoch_ns is None:

@@ -137,9 +137,14 @@ class PlantSimulator(Node):
         self.get_logger().info(f"reference received: {n} cycle(s), {self.end_k} control periods")
 
     def _missing(self) -> list[str]:
-        """wait_for_topics entries not satisfied yet (the clock only matters in lock-step)."""
+        """wait_for_topics entries not satisfied yet (the clock only matters in lock-step). For the
+        plant's own topics the count is of subscriptions *matched* to its publisher (what delivery
+        needs: the graph can show a subscriber before the match, and a lost first state would stall
+        the hand-shake); for the others, the graph's count."""
+        own = {STATE: self.state_pub, CLOCK: self.clock_pub, EVENTS: self.event_pub}
         return [f"{t}={c}" for t, c in self.wait_for
-                if not (t == CLOCK and self.mode is not Mode.LOCKSTEP) and self.count_subscribers(t) < c]
+                if not (t == CLOCK and self.mode is not Mode.LOCKSTEP)
+                and (own[t].get_subscription_count() if t in own else self.count_subscribers(t)) < c]
 
     def _calibrate(self) -> dict:
         """Real time: the plant's own cost of one period (integration, message, publish-sized
