@@ -28,7 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
-from exo_dynamics.errors import ExoError
+from .errors import BagFormatError, CdrError
 
 __all__ = [
     "CdrError", "ClockMeta", "DecodedMessage", "Float64MultiArrayMeta", "JointStateMeta", "Layout",
@@ -45,10 +45,6 @@ FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 #: Type names (``pkg/msg/Type``) this module understands.
 SUPPORTED_TYPES: tuple[str, ...] = (JOINT_STATE, FLOAT64_MULTI_ARRAY, CLOCK)
-
-
-class CdrError(ExoError, ValueError):
-    """A byte string is not a valid CDR serialisation of the expected message type."""
 
 
 def normalize_type_name(type_name: str) -> str:
@@ -471,8 +467,6 @@ def decode_string(data: bytes) -> str:
     BagFormatError
         If the bytes are not such a message.
     """
-    from .writer import BagFormatError
-
     if len(data) < 8 or data[0] != 0 or data[1] not in (0, 1):
         raise BagFormatError(f"std_msgs/msg/String: expected a CDR encapsulation header, got "
                              f"{bytes(data[:4])!r}")

@@ -40,7 +40,8 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Header, Message, Metadata, Schema, Statistics
 
 from . import cdr
-from .writer import RUN_METADATA_NAME, BagFormatError
+from .errors import BagFormatError
+from .records import RUN_METADATA_NAME
 
 __all__ = [
     "BagData", "BagProblem", "BagSummary", "ClockData", "Float64MultiArrayData",

@@ -63,7 +63,10 @@ from mcap.opcode import Opcode
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from mcap.writer import __version__ as _MCAP_VERSION
 
-from exo_dynamics.errors import ExoError, ParameterError
+from exo_dynamics.errors import ParameterError
+
+from .errors import BagClosedError, BagError, BagFormatError, MessageDefinitionNotFoundError
+from .records import RECORDING_METADATA_NAME, RUN_METADATA_NAME
 
 __all__ = [
     "BagClosedError", "BagError", "BagFormatError", "BagWriter", "DEFAULT_OFFERED_QOS",
@@ -75,9 +78,6 @@ __all__ = [
 _VERSION = "0.1.0"
 #: Library string in the MCAP header.
 LIBRARY = f"exo_bag/{_VERSION} (exo stack); mcap-python/{_MCAP_VERSION}"
-#: Name of the MCAP Metadata record that holds the run settings.
-RECORDING_METADATA_NAME = "exo_recording"
-RUN_METADATA_NAME = "exo_run"
 #: rosbag2 metadata.yaml version written (ROS 2 Jazzy).
 METADATA_VERSION = 9
 _PROFILE = "ros2"
@@ -105,22 +105,6 @@ _QOS_ENUMS = {
     "liveliness": {"system_default", "automatic", "manual_by_topic", "unknown", "best_available"},
 }
 _QOS_DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
-
-
-class BagError(ExoError):
-    """A bag cannot be written, read or recovered."""
-
-
-class BagFormatError(BagError, ValueError):
-    """A file is not a (readable) MCAP bag or a metadata.yaml is malformed."""
-
-
-class BagClosedError(BagError, RuntimeError):
-    """A write was attempted on a closed BagWriter."""
-
-
-class MessageDefinitionNotFoundError(BagError, LookupError):
-    """No installed ``share/<pkg>/msg/<Type>.msg`` was found for a message type."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -971,7 +955,7 @@ def recover_bag(path: str | os.PathLike[str], *, keep_original: bool = True) -> 
     BagFormatError
         If a file is not an MCAP file (bad magic) or has no readable header.
     """
-    from . import reader as bag_read  # lazy: bag_read imports this module
+    from . import reader as bag_read  # lazy: the recorder need not load numpy and the reader
 
     bag_dir, files = bag_read.resolve_bag(path)
     old_meta = None

@@ -19,11 +19,28 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol, Sequence
 from xml.sax.saxutils import escape
 
-if TYPE_CHECKING:
-    from .model import ExoModel
+
+class _Named(Protocol):
+    name: str
+
+
+class UrdfSource(Protocol):
+    """What the export reads of a model (an :class:`~exo_dynamics.model.ExoModel` is one).
+
+    A protocol rather than an import of :mod:`.model`, which imports this module.
+    """
+
+    @property
+    def subject(self) -> _Named: ...
+
+    @property
+    def masses(self) -> Sequence[float]: ...
+
+    @property
+    def lengths(self) -> Sequence[float]: ...
 
 _LINK_OF_JOINT = {
     "trunk": "trunk", "l_hip": "l_thigh", "l_knee": "l_shank", "l_ankle": "l_foot",
@@ -42,7 +59,7 @@ def _f(x: float) -> str:
     return repr(float(x))
 
 
-def model_to_urdf(model: "ExoModel", name: str | None = None) -> str:
+def model_to_urdf(model: UrdfSource, name: str | None = None) -> str:
     """URDF text of ``model`` (see the module docstring for the tree and conventions)."""
     robot = escape(name or f"exo_{model.subject.name}")
     masses, lengths = model.masses, model.lengths
@@ -92,7 +109,7 @@ def model_to_urdf(model: "ExoModel", name: str | None = None) -> str:
     return "\n".join(out) + "\n"
 
 
-def save_urdf(model: "ExoModel", path: str | Path, name: str | None = None) -> Path:
+def save_urdf(model: UrdfSource, path: str | Path, name: str | None = None) -> Path:
     """Write :func:`model_to_urdf` to ``path``; returns the path."""
     path = Path(path)
     path.write_text(model_to_urdf(model, name))

@@ -44,6 +44,7 @@ from . import paper, report
 from .experiment import Condition, ExperimentSpec, Reading, Summary, run_experiment, summarize
 from .protocol import MetricWindow, WindowUnit
 from .simulate import SimSettings
+from .trajectories import load_trajectory
 
 #: The paper's rows compared with: (subject, speed m/s).
 PAPER_ROWS = (("M01", 1.2), ("P01", 1.45))
@@ -99,8 +100,6 @@ class Signature:
 
 def conditions(trajectories, period=None) -> tuple[Condition, ...]:
     """The normative M01 1.2 and P01 1.45 conditions, then each recording for both subjects."""
-    from .experiment_cli import load_trajectory
-
     out = []
     for subj, v in PAPER_ROWS:
         out.append(Condition(f"{subj} ({v:g} m/s)", ExoModel.from_subject(subj), default_reference(v),

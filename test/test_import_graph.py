@@ -1,0 +1,195 @@
+"""The import graph of src/: no cycle between modules, packages import only downward.
+
+Every module under src/<package>/<package>/ is parsed with ``ast`` (nothing is imported), and
+every ``import`` / ``from ... import`` anywhere in it counts: module level, inside functions, and
+under ``if TYPE_CHECKING:`` alike, since a lazy or typing-only import is still a dependency that
+hides a cycle. ``from pkg import name`` is an edge to ``pkg.name`` when that is a module of ours,
+otherwise to ``pkg`` itself. The implicit import of a parent package's ``__init__`` is not an edge.
+
+The layering (issue #11): exo_dynamics imports nothing of ours; then exo_ros_common <
+exo_gait_player < exo_control < exo_sim < exo_bag < exo_analysis < exo_bringup, each importing
+only packages before it, except exo_bag, which may import exo_ros_common and exo_dynamics.errors
+only (a bag tool never depends on the model).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+ORDER = ("exo_dynamics", "exo_ros_common", "exo_gait_player", "exo_control", "exo_sim",
+         "exo_bag", "exo_analysis", "exo_bringup")
+
+# Package -> the modules of ours (or whole packages, by package name) it may import.
+ALLOWED: dict[str, tuple[str, ...]] = {p: ORDER[:i] for i, p in enumerate(ORDER)}
+ALLOWED["exo_bag"] = ("exo_ros_common", "exo_dynamics.errors")
+
+
+def _module_files() -> dict[str, Path]:
+    mods: dict[str, Path] = {}
+    for pkg in ORDER:
+        root = SRC / pkg / pkg
+        for path in sorted(root.rglob("*.py")):
+            rel = path.relative_to(SRC / pkg).with_suffix("")
+            parts = list(rel.parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            mods[".".join(parts)] = path
+    return mods
+
+
+MODULES = _module_files()
+
+
+def _is_package(mod: str) -> bool:
+    return MODULES[mod].name == "__init__.py"
+
+
+def _resolve(mod: str, node: ast.ImportFrom) -> str:
+    if not node.level:
+        return node.module or ""
+    base = mod.split(".")
+    if not _is_package(mod):
+        base = base[:-1]
+    if node.level > 1:
+        base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _ours(name: str) -> str | None:
+    """The module of ours that importing ``name`` loads last (longest known prefix)."""
+    parts = name.split(".")
+    for i in range(len(parts), 0, -1):
+        cand = ".".join(parts[:i])
+        if cand in MODULES:
+            return cand
+    return None
+
+
+def imports_of(mod: str) -> dict[str, set[str]]:
+    """Imported module of ours -> {'line N', ...} for one module; also third-party top names."""
+    tree = ast.parse(MODULES[mod].read_text(encoding="utf-8"), filename=str(MODULES[mod]))
+    found: dict[str, set[str]] = {}
+
+    def add(target: str, line: int) -> None:
+        found.setdefault(target, set()).add(f"line {line}")
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                add(alias.name, node.lineno)
+        elif isinstance(node, ast.ImportFrom):
+            base = _resolve(mod, node)
+            for alias in node.names:
+                full = f"{base}.{alias.name}" if base else alias.name
+                add(full if full in MODULES else base, node.lineno)
+    return found
+
+
+def graph() -> dict[str, dict[str, set[str]]]:
+    """Module -> {module of ours it imports -> where}."""
+    g: dict[str, dict[str, set[str]]] = {}
+    for mod in MODULES:
+        edges: dict[str, set[str]] = {}
+        for name, where in imports_of(mod).items():
+            target = _ours(name)
+            if target is not None and target != mod:
+                edges.setdefault(target, set()).update(where)
+        g[mod] = edges
+    return g
+
+
+def third_party_of(package: str) -> set[str]:
+    """Top-level names a package imports that are neither ours nor the standard library."""
+    import sys
+    names: set[str] = set()
+    for mod in MODULES:
+        if mod.split(".")[0] != package:
+            continue
+        for name in imports_of(mod):
+            top = name.split(".")[0]
+            if not top or top in ORDER or top in sys.stdlib_module_names or top == "__future__":
+                continue
+            names.add(top)
+    return names
+
+
+def _cycles(g: dict[str, dict[str, set[str]]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+    counter = [0]
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in g[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_every_package_is_seen():
+    tops = {m.split(".")[0] for m in MODULES}
+    assert tops == set(ORDER)
+    assert "exo_bag.writer" in MODULES and "exo_dynamics.model" in MODULES
+
+
+def test_resolution_of_relative_and_absolute_imports():
+    g = graph()
+    # `from . import cdr` in exo_bag.reader is an edge to the module exo_bag.cdr
+    assert "exo_bag.cdr" in g["exo_bag.reader"]
+    # `from exo_dynamics.errors import ...` is an edge to that module, not the package
+    assert "exo_dynamics.errors" in g["exo_bag.errors"]
+
+
+def test_no_import_cycle():
+    g = graph()
+    cycles = _cycles(g)
+    detail = []
+    for comp in cycles:
+        members = set(comp)
+        for a in comp:
+            for b, where in sorted(g[a].items()):
+                if b in members:
+                    detail.append(f"  {a} -> {b} ({', '.join(sorted(where))})")
+    assert not cycles, "import cycles:\n" + "\n".join(
+        [" <-> ".join(c) for c in cycles] + detail)
+
+
+def test_packages_import_only_downward():
+    bad = []
+    for mod, edges in graph().items():
+        pkg = mod.split(".")[0]
+        for target, where in sorted(edges.items()):
+            tpkg = target.split(".")[0]
+            if tpkg == pkg:
+                continue
+            ok = any(target == a or target.startswith(a + ".") for a in ALLOWED[pkg])
+            if not ok:
+                bad.append(f"{mod} -> {target} ({', '.join(sorted(where))})")
+    assert not bad, "imports against the layering:\n" + "\n".join(bad)
