@@ -1,8 +1,7 @@
-"""Real signals on a writer process.
+"""A real SIGKILL on a writer process.
 
-SIGKILL: everything the child wrote well over ``flush_period_s`` before the kill is recovered
-(by the reader on the unfinished file, and by recover_bag). SIGTERM / SIGINT with
-``handle_signals=True``: the child finishes the bag itself.
+Everything the child wrote well over ``flush_period_s`` before the kill is recovered (by the
+reader on the unfinished file, and by recover_bag).
 
 The child serialises with rclpy (full environment passed, ROS variables set) so these are the
 bytes a recorder really gets. No assertion is about speed: the parent waits 1 s (10 flush
@@ -36,7 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from exo_bag.writer import BagWriter
 
-bag_dir, period, handle = sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1"
+bag_dir, period = sys.argv[1], float(sys.argv[2])
 names = ["trunk", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle", "pelvis_x",
          "pelvis_y"]
 
@@ -63,24 +62,19 @@ def run(w):
             last = now
         time.sleep(0.0005)
 
-try:
-    with BagWriter(bag_dir, flush_period_s=period, settings={"child": True},
-                   handle_signals=handle) as w:
-        run(w)
-except KeyboardInterrupt:
-    sys.exit(130)
+with BagWriter(bag_dir, flush_period_s=period, settings={"child": True}) as w:
+    run(w)
 '''
 
 
 class Child:
     """A writer process in its own session; stdout lines are read by a thread."""
 
-    def __init__(self, tmp_path: Path, bag_dir: Path, handle_signals: bool) -> None:
+    def __init__(self, tmp_path: Path, bag_dir: Path) -> None:
         script = tmp_path / "child_writer.py"
         script.write_text(CHILD)
         self.proc = subprocess.Popen(
-            [sys.executable, str(script), str(bag_dir), str(FLUSH_PERIOD_S),
-             "1" if handle_signals else "0"],
+            [sys.executable, str(script), str(bag_dir), str(FLUSH_PERIOD_S)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
             start_new_session=True)
         self.lines: queue.Queue[str] = queue.Queue()
@@ -136,7 +130,7 @@ def check_values(data: bag_read.BagData, at_least: int) -> int:
 
 def test_sigkill_then_recover(tmp_path):
     bag_dir = tmp_path / "killed"
-    child = Child(tmp_path, bag_dir, handle_signals=False)
+    child = Child(tmp_path, bag_dir)
     reported = child.wait_for_count(200)
     time.sleep(WAIT_BEFORE_SIGNAL_S)
     code = child.signal(signal.SIGKILL)
@@ -158,28 +152,3 @@ def test_sigkill_then_recover(tmp_path):
     from rosbags.highlevel import AnyReader
     with AnyReader([bag_dir]) as r:
         assert sum(1 for _ in r.messages()) == data.summary.message_count
-
-
-@pytest.mark.parametrize("signum,exit_code", [(signal.SIGTERM, 128 + signal.SIGTERM),
-                                              (signal.SIGINT, 130)])
-def test_signal_finishes_bag(tmp_path, signum, exit_code):
-    bag_dir = tmp_path / "stopped"
-    child = Child(tmp_path, bag_dir, handle_signals=True)
-    reported = child.wait_for_count(100)
-    time.sleep(0.2)
-    code = child.signal(signum)
-    assert code == exit_code, child.proc.stderr.read()
-    scan = bag_read.McapScan(next(bag_dir.glob("*.mcap")))
-    assert scan.complete_on_disk()
-    data = bag_read.read_bag(bag_dir)
-    assert data.summary.complete and data.summary.problems == ()
-    n = check_values(data, reported)
-    info = bag_read.read_metadata_yaml(bag_dir)
-    counts = {t["topic_metadata"]["name"]: t["message_count"]
-              for t in info["topics_with_message_count"]}
-    assert counts == {"/joint_states": n, "/command": data["/command"].count}
-
-    from mcap.reader import make_reader
-    with open(next(bag_dir.glob("*.mcap")), "rb") as f:
-        stats = make_reader(f).get_summary().statistics
-    assert stats.message_count == data.summary.message_count

@@ -21,9 +21,8 @@ Crash safety
   and writes the summary, the footer and a final ``metadata.yaml``.
 * :mod:`exo_bag.reader` reads unfinished bags directly as well.
 * Closing the writer (``with`` block exit, :meth:`BagWriter.close`, ``atexit``) finishes the file
-  normally. With ``handle_signals=True`` the writer turns SIGINT into ``KeyboardInterrupt`` and
-  SIGTERM into ``SystemExit(143)``, raised only between two writes (never in the middle of one),
-  so a signal-driven stop always yields a complete bag.
+  normally. Signals are the program's business (the recorder node stops through
+  :mod:`exo_ros_common.stop` and then closes the writer).
 
 This module does not import rclpy: it writes bytes that a raw subscription delivered.
 
@@ -36,7 +35,6 @@ Example
 
 from __future__ import annotations
 
-import contextlib
 import atexit
 import importlib.util
 import json
@@ -44,7 +42,6 @@ import operator
 import os
 import re
 import struct
-import signal
 import sys
 import threading
 import time
@@ -496,11 +493,6 @@ class BagWriter:
     settings : mapping, optional
         Run settings; stored flattened (:func:`flatten_settings`) in the MCAP Metadata record
         ``exo_run`` and in ``custom_data`` of ``metadata.yaml``.
-    handle_signals : bool
-        Install SIGINT/SIGTERM handlers (main thread only) for the writer's lifetime that raise
-        ``KeyboardInterrupt`` / ``SystemExit(128 + signum)`` between writes, so a signal stops the
-        program through the ``with`` block and the bag is finished. Off by default (rclpy has its
-        own signal handling, which ends in ``close()`` through the normal shutdown path).
     ros_distro : str, optional
         Stored in metadata.yaml; default ``$ROS_DISTRO`` or ``jazzy``.
 
@@ -514,7 +506,7 @@ class BagWriter:
 
     def __init__(self, bag_dir: str | os.PathLike[str], *, compression: str = "zstd",
                  chunk_size: int = 1024 * 1024, flush_period_s: float = 1.0,
-                 settings: Mapping[str, Any] | None = None, handle_signals: bool = False,
+                 settings: Mapping[str, Any] | None = None,
                  ros_distro: str | None = None) -> None:
         if compression not in _COMPRESSION:
             raise ParameterError(f"BagWriter compression: expected one of "
@@ -564,15 +556,8 @@ class BagWriter:
         self._dirty = False
         self._closed = False
         self._closing = False
-        # signal handling: Python runs handlers in the main thread only, so only the main
-        # thread's critical sections (writer state being changed) make a signal wait
-        self._track_signals = False
-        self._main_ident = threading.main_thread().ident
-        self._critical = 0
-        self._pending_signal: int | None = None
         self._generation = 0  # flushes done
         self._synced_generation = 0  # flush whose metadata.yaml is on disk
-        self._old_handlers: dict[int, Any] = {}
 
         self._file: BinaryIO = open(self.mcap_path, "xb")
         self._writer = Writer(self._file, chunk_size=chunk_size,
@@ -588,8 +573,6 @@ class BagWriter:
                                          daemon=True)
         self._flusher.start()
         atexit.register(self.close)
-        if handle_signals:
-            self._install_signal_handlers()
 
     # -- context manager -----------------------------------------------------------------
     def __enter__(self) -> BagWriter:
@@ -657,8 +640,7 @@ class BagWriter:
                     else [qos_profile_dict(p) for p in qos_profiles])
         definition = message_definition(full_type)
         digest = str(type_hash) if type_hash is not None else type_description_hash(full_type)
-        with self._signals_deferred():
-            return self._add_topic(name, full_type, profiles, definition, digest)
+        return self._add_topic(name, full_type, profiles, definition, digest)
 
     def _add_topic(self, name: str, full_type: str, profiles: list[dict[str, Any]],
                    definition: str, digest: str) -> int:
@@ -715,7 +697,7 @@ class BagWriter:
         log_time_ns = self._time(log_time_ns, "log_time_ns", info.name)
         publish_time_ns = (log_time_ns if publish_time_ns is None
                            else self._time(publish_time_ns, "publish_time_ns", info.name))
-        with self._signals_deferred(), self._lock:
+        with self._lock:
                 self._check_open()
                 seq = self._seq[channel]
                 self._writer.add_message(channel, log_time_ns, data, publish_time_ns, seq)
@@ -732,24 +714,9 @@ class BagWriter:
 
     def flush(self) -> None:
         """Close the chunk in progress, write and fsync it, and refresh metadata.yaml."""
-        with self._signals_deferred(), self._lock:
+        with self._lock:
             self._check_open()
             self._flush_locked()
-
-    @contextlib.contextmanager
-    def _signals_deferred(self):
-        """A section a signal must not interrupt (main thread, ``handle_signals``): a signal that
-        arrives inside is raised when the outermost such section ends normally."""
-        track = self._track_signals and threading.get_ident() == self._main_ident
-        if track:
-            self._critical += 1
-        try:
-            yield
-        finally:
-            if track:
-                self._critical -= 1
-        if track and self._pending_signal is not None and not self._critical:
-            self._raise_pending_signal()
 
     def close(self, final_metadata: Mapping[str, Any] | None = None) -> None:
         """Finish the bag: last chunk, summary, footer, final metadata.yaml. Idempotent.
@@ -786,9 +753,6 @@ class BagWriter:
         finally:
             self._closing = False
             atexit.unregister(self.close)
-            self._restore_signal_handlers()
-        if self._pending_signal is not None:
-            self._raise_pending_signal()
 
     # -- internals -----------------------------------------------------------------------
     @staticmethod
@@ -857,34 +821,6 @@ class BagWriter:
                 self._sync(meta)
             except OSError as exc:
                 print(f"BagWriter {self.mcap_path}: fsync failed: {exc}", file=sys.stderr)
-
-    def _install_signal_handlers(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            raise ParameterError("BagWriter handle_signals: expected to be created in the main "
-                                 "thread (Python delivers signals there), got another thread")
-        self._track_signals = True
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            self._old_handlers[signum] = signal.signal(signum, self._on_signal)
-
-    def _restore_signal_handlers(self) -> None:
-        self._track_signals = False
-        for signum, handler in self._old_handlers.items():
-            try:
-                signal.signal(signum, handler)
-            except (ValueError, TypeError):
-                pass
-        self._old_handlers.clear()
-
-    def _on_signal(self, signum: int, frame: Any) -> None:
-        self._pending_signal = signum
-        if not self._critical and not self._closing:
-            self._raise_pending_signal()
-
-    def _raise_pending_signal(self) -> None:
-        signum, self._pending_signal = self._pending_signal, None
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise SystemExit(128 + int(signum))
 
 
 # --------------------------------------------------------------------------------------------

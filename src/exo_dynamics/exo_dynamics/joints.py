@@ -33,9 +33,6 @@ JOINT_NAMES: tuple[str, ...] = COORDINATE_NAMES[1:7]
 ACTIVE = np.arange(1, 7)
 #: Indices (into q) of the passive coordinates th1, x0, y0.
 PASSIVE = np.array([0, 7, 8])
-#: Indices of one leg's hip, knee, ankle in q.
-LEFT_LEG = np.array([1, 2, 3])
-RIGHT_LEG = np.array([4, 5, 6])
 NQ = 9
 NA = 6
 
@@ -84,15 +81,6 @@ def model_rate_to_clinical_deg(rate):
     r = np.asarray(rate, dtype=float)
     _check_last_axis(r, "rate")
     return np.degrees(_SIGN * r)
-
-
-def error_to_clinical_deg(error):
-    """A tracking error e = q_d - q of the active joints (rad) in clinical degrees.
-
-    The sign follows the clinical convention (positive = less flexed than desired is negative
-    for the knee), so that per-joint error plots read like the angle plots.
-    """
-    return model_rate_to_clinical_deg(error)
 
 
 def _check_last_axis(a: np.ndarray, name: str) -> None:

@@ -141,11 +141,6 @@ class LegDynamics:
         g = self.params.g
         return np.stack([g * y for *_, Y, _ in legs for y in Y], axis=-1)
 
-    def bias(self, qa, qda) -> np.ndarray:
-        """(C qd)_a: Coriolis and centrifugal torques, N m, shape (N, 6)."""
-        _, legs, _ = self._batch(qa, qda, None)
-        return np.stack([x for *_, H in legs for x in H], axis=-1)
-
     def mass_matrix(self, qa) -> np.ndarray:
         """M_aa(q_a), block diagonal, shape (N, 6, 6)."""
         n, legs, _ = self._batch(qa, None, None)

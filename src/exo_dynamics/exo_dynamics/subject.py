@@ -237,10 +237,6 @@ class Subject:
         """The same subject with the exoskeleton masses switched off."""
         return replace(self, exoskeleton_kg=dict.fromkeys(SEGMENT_NAMES, 0.0))
 
-    def with_exoskeleton(self, exoskeleton: Mapping[str, float] | str = "default") -> "Subject":
-        """The same subject wearing ``exoskeleton`` (``"default"``, ``"none"`` or a mapping)."""
-        return replace(self, exoskeleton_kg=_exoskeleton_masses(exoskeleton, f"subject {self.name}"))
-
     def to_dict(self) -> dict[str, Any]:
         """A plain mapping in the YAML layout (per-side segments written out)."""
         return {

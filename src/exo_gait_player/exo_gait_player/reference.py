@@ -240,11 +240,6 @@ class GaitReference:
         """(2Hp + 1,) Fourier coefficients of the pelvis height about its mean, m, or None."""
         return self._pelvis
 
-    @property
-    def frequency_hz(self) -> float:
-        """Cycle frequency 1 / period, Hz."""
-        return 1.0 / self._period
-
     # ---------------------------------------------------------------- evaluation
     def evaluate(self, t):
         """Desired joint angles, rates and accelerations in model units.

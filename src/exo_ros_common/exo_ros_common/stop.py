@@ -53,11 +53,6 @@ def received() -> list[int]:
     return list(_received)
 
 
-def request(signum: int = signal.SIGINT) -> None:
-    """Ask for a stop from code (as if ``signum`` had arrived)."""
-    _received.append(signum)
-
-
 def ignore() -> None:
     """From now on SIGINT / SIGTERM do nothing: call once the process is on its way out.
 
