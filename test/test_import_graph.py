@@ -193,3 +193,83 @@ def test_packages_import_only_downward():
             if not ok:
                 bad.append(f"{mod} -> {target} ({', '.join(sorted(where))})")
     assert not bad, "imports against the layering:\n" + "\n".join(bad)
+
+
+# --------------------------------------------------------------------------------------------
+# Declared dependencies: setup.py install_requires and package.xml exec_depend
+# --------------------------------------------------------------------------------------------
+
+# Import name -> (pip requirement, rosdep key or None when pip-only).
+PYTHON_LIBS: dict[str, tuple[str, str | None]] = {
+    "numpy": ("numpy", "python3-numpy"),
+    "yaml": ("PyYAML", "python3-yaml"),
+    "scipy": ("scipy", "python3-scipy"),
+    "matplotlib": ("matplotlib", "python3-matplotlib"),
+    "ezc3d": ("ezc3d", None),
+    "mcap": ("mcap", None),
+    "mcap_ros2": ("mcap-ros2-support", None),
+    "zstandard": ("zstandard", None),
+    "lz4": ("lz4", None),
+}
+# ROS 2 packages: exec_depend only (not pip-installable). Message packages may also be needed
+# without an import (type names, share/<pkg>/msg files), so package.xml may list more of them.
+ROS_PACKAGES = frozenset({"rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs",
+                          "builtin_interfaces", "rcl_interfaces", "launch", "launch_ros"})
+
+
+def _install_requires(package: str) -> set[str]:
+    tree = ast.parse((SRC / package / "setup.py").read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == "install_requires":
+            return {str(v).split("=")[0].split("<")[0].split(">")[0].strip()
+                    for v in ast.literal_eval(node.value)} - {"setuptools"}
+    return set()
+
+
+def _exec_depends(package: str) -> set[str]:
+    import xml.etree.ElementTree as ET
+    root = ET.parse(SRC / package / "package.xml").getroot()
+    return {e.text.strip() for tag in ("exec_depend", "depend") for e in root.iter(tag)}
+
+
+def _ours_imported(package: str) -> set[str]:
+    return {t.split(".")[0] for mod, edges in graph().items() if mod.split(".")[0] == package
+            for t in edges} - {package}
+
+
+def test_declared_dependencies_of_ours_match_the_imports():
+    bad = []
+    for pkg in ORDER:
+        used = _ours_imported(pkg)
+        for where, declared in (("setup.py install_requires", _install_requires(pkg)),
+                                ("package.xml exec_depend", _exec_depends(pkg))):
+            declared = declared & set(ORDER)
+            if declared != used:
+                bad.append(f"{pkg} {where}: missing {sorted(used - declared)}, "
+                           f"not imported {sorted(declared - used)}")
+    assert not bad, "\n".join(bad)
+
+
+def test_declared_third_party_dependencies_match_the_imports():
+    bad = []
+    for pkg in ORDER:
+        imported = third_party_of(pkg)
+        unknown = imported - set(PYTHON_LIBS) - ROS_PACKAGES
+        if unknown:
+            bad.append(f"{pkg}: imports {sorted(unknown)}, not in PYTHON_LIBS or ROS_PACKAGES")
+        libs = imported & set(PYTHON_LIBS)
+        pip = _install_requires(pkg) - set(ORDER)
+        want_pip = {PYTHON_LIBS[n][0] for n in libs}
+        if pip != want_pip:
+            bad.append(f"{pkg} setup.py install_requires: missing {sorted(want_pip - pip)}, "
+                       f"not imported {sorted(pip - want_pip)}")
+        xml = _exec_depends(pkg)
+        want_keys = {PYTHON_LIBS[n][1] for n in libs if PYTHON_LIBS[n][1]}
+        keys = {d for d in xml if d.startswith("python3-")}
+        if keys != want_keys:
+            bad.append(f"{pkg} package.xml python3-* exec_depend: missing "
+                       f"{sorted(want_keys - keys)}, not imported {sorted(keys - want_keys)}")
+        ros_missing = (imported & ROS_PACKAGES) - xml
+        if ros_missing:
+            bad.append(f"{pkg} package.xml exec_depend: missing {sorted(ros_missing)}")
+    assert not bad, "\n".join(bad)

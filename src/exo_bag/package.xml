@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>exo_ros_common</exec_depend>
+  <exec_depend>exo_dynamics</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -16,7 +17,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- pip-only (not rosdep keys): mcap, rosbags -->
+  <!-- pip-only (not rosdep keys): mcap, mcap-ros2-support, zstandard, lz4 (tests: rosbags) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -13,7 +13,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", ["launch/exo_bringup.launch.py"]),
     ],
-    install_requires=["setuptools", "exo_dynamics", "exo_ros_common", "exo_control", "exo_gait_player", "exo_sim", "exo_bag", "exo_analysis"],
+    install_requires=["setuptools", "exo_dynamics", "exo_ros_common", "exo_control", "exo_gait_player", "exo_sim", "exo_bag", "exo_analysis", "PyYAML"],
     zip_safe=False,
     maintainer="exo-stack maintainers",
     maintainer_email="maintainers@exo-stack.invalid",

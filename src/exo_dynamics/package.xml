@@ -3,12 +3,11 @@
 <package format="3">
   <name>exo_dynamics</name>
   <version>0.1.0</version>
-  <description>9-DOF sagittal human+exoskeleton rigid-body model (modified DH, Lagrangian M, C, G) of Xiao, Ran & Jin 2026.</description>
+  <description>9-DOF sagittal human+exoskeleton rigid-body model (modified DH, Lagrangian M, C, G) of Xiao, Ran &amp; Jin 2026.</description>
   <maintainer email="maintainers@exo-stack.invalid">exo-stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
