@@ -29,7 +29,7 @@ import math
 import os
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -146,7 +146,7 @@ def signatures(summaries, offsets) -> list[Signature]:
         if s.controller != "ct":
             continue
         r = s.reading
-        minus = Reading(r.reference_mode, r.reference_rate_hz, r.metrics_from, -1.0)
+        minus = replace(r, pd_g_gravity_sign=-1.0)
         pd, pdg, pdgm = (idx[(s.condition, r, "pd")], idx[(s.condition, r, "pd_g")],
                          idx[(s.condition, minus, "pd_g")])
 

@@ -38,6 +38,7 @@ from exo_dynamics.legs import LegDynamics
 from . import protocol
 from .metrics import ColumnAccess, MetricValues, improvement_percent, mean_std, trial_metrics
 from .protocol import OFFSET_RANGE_DEG, MetricSpec, MetricWindow
+from .disturbances import Disturbances
 from .simulate import RowPelvis, RowReferences, SimSettings, simulate
 
 __all__ = ["OFFSET_RANGE_DEG", "Condition", "ExperimentSpec", "ExperimentResult", "Reading",
@@ -93,12 +94,19 @@ class Reading:
         Where the metrics start in each cycle.
     pd_g_gravity_sign : float
         +1 (the law as written) or -1 (the audit of the paper's PD+G result).
+    disturbances : Disturbances
+        Actuator delay and sensor noise of the sampled loop (:mod:`exo_sim.disturbances`).
+    torque_limit_nm : tuple of 6 float or None
+        The per-joint saturation the laws applied, N m (0 = none on that joint); None: no
+        saturation on any joint (or not known: bags).
     """
 
     reference_mode: ReferenceMode = ReferenceMode.EXACT
     reference_rate_hz: float | None = None
     metrics_from: MetricWindow = MetricWindow()
     pd_g_gravity_sign: float = 1.0
+    disturbances: Disturbances = Disturbances()
+    torque_limit_nm: tuple[float, ...] | None = None
 
     @property
     def is_default(self) -> bool:
@@ -113,13 +121,20 @@ class Reading:
     @property
     def label(self) -> str:
         """One line naming the reading, e.g. ``reference hold@100Hz, metrics from 0.3 s, PD+G gravity -1``."""
+        extra = "" if self.disturbances.is_zero else f", disturbances {self.disturbances.label}"
+        if self.torque_limit_nm is not None:
+            extra += f", torque limit {list(self.torque_limit_nm)} N m"
         return (f"reference {self.reference_label}, metrics from {self.metrics_from.label}, "
-                f"PD+G gravity {self.pd_g_gravity_sign:+g}")
+                f"PD+G gravity {self.pd_g_gravity_sign:+g}{extra}")
 
     def to_dict(self) -> dict:
-        return {"reference_mode": self.reference_mode.value, "reference_rate_hz": self.reference_rate_hz,
-                "metrics_from": self.metrics_from.label,
-                "pd_g_gravity_sign": self.pd_g_gravity_sign}
+        out = {"reference_mode": self.reference_mode.value, "reference_rate_hz": self.reference_rate_hz,
+               "metrics_from": self.metrics_from.label,
+               "pd_g_gravity_sign": self.pd_g_gravity_sign}
+        out.update(self.disturbances.to_dict())
+        lim = self.torque_limit_nm or (0.0,) * 6
+        out.update({f"torque_limit_{j}_nm": v for j, v in zip(JOINT_NAMES, lim)})
+        return out
 
 
 @dataclass(frozen=True)
@@ -143,6 +158,7 @@ class ExperimentSpec:
     reference_rate_hz: float = 100.0
     metric_windows: tuple[MetricWindow, ...] = (MetricWindow(),)
     pd_g_gravity_sign: float = 1.0
+    disturbances: Disturbances = Disturbances()
 
     def __post_init__(self) -> None:
         if not self.conditions:
@@ -168,6 +184,11 @@ class ExperimentSpec:
             raise ParameterError(f"pd_g_gravity_sign: expected +1 or -1, got {self.pd_g_gravity_sign!r}")
         if not self.metric_windows or not all(isinstance(w, MetricWindow) for w in self.metric_windows):
             raise ParameterError(f"metric_windows: expected one or more MetricWindow, got {self.metric_windows!r}")
+        if not isinstance(self.disturbances, Disturbances):
+            raise ParameterError(f"disturbances: expected a Disturbances, got {self.disturbances!r}")
+        if not self.disturbances.is_zero and any(m.mode != "sampled" for m in self.modes):
+            raise ParameterError(f"disturbances: expected only sampled modes with a delay or sensor "
+                                 f"noise, got {[m.label for m in self.modes]}")
         for c in self.conditions:
             protocol.check_period(c.period, f"condition {c.label}: period")
             for w in self.metric_windows:
@@ -182,7 +203,8 @@ class ExperimentSpec:
         """The :class:`Reading` of results computed over ``window``."""
         sampled = self.reference_mode.sampled
         return Reading(self.reference_mode, float(self.reference_rate_hz) if sampled else None,
-                       window, float(self.pd_g_gravity_sign))
+                       window, float(self.pd_g_gravity_sign), self.disturbances,
+                       tuple(float(x) for x in self.gains.torque_limit) if self.gains.saturated else None)
 
     def describe(self) -> dict:
         """The settings as plain data (JSON-serialisable)."""
@@ -201,6 +223,7 @@ class ExperimentSpec:
             "reference_rate_hz": self.reference_rate_hz if self.reference_mode.sampled else None,
             "metrics_from": [w.label for w in self.metric_windows],
             "pd_g_gravity_sign": self.pd_g_gravity_sign,
+            "disturbances": self.disturbances.to_dict(),
             "metrics_error_against": "the exact reference (whatever the controller saw)",
         }
 
@@ -311,6 +334,7 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     qa0 = q0 + clinical_rate_to_model(offsets)
     duration = max(c.period for c in conds)
     ctrl_ref = controller_reference(spec, duration)
+    row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in range(n)])
     jobs = [(law, mode) for mode in spec.modes for law in spec.controllers]
     rows: list[TrialRow] = []
     traces = {}
@@ -322,8 +346,10 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
             if progress:
                 progress((j + f) / len(jobs))
 
+        disturbed = not spec.disturbances.is_zero and mode.mode == "sampled"
         res = simulate(plant, law, refs, qa0, qd0, duration, mode, pelvis_acc=pelvis, progress=tick,
-                       controller_reference=ctrl_ref)
+                       controller_reference=ctrl_ref,
+                       disturbances=spec.disturbances if disturbed else None, row_seeds=row_seeds)
         simulated += duration * len(qa0)
         err = res.error_deg
         for ci, cond in enumerate(conds):

@@ -24,6 +24,9 @@ recorded ``q_d`` and therefore every metric's error stay against the exact refer
 Divergence (a non-finite state, an error beyond ``divergence_error_rad`` or a rate beyond
 ``divergence_rate_rad_s``) is detected after every integration step: the row is marked with the
 time, frozen at its last good state, and its metrics are reported as diverged, never as numbers.
+
+Disturbances of the sampled loop (actuator delay, sensor noise: :mod:`exo_sim.disturbances`)
+are an optional argument; with them the recorded ``tau`` is the torque applied over each period.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ import numpy as np
 from exo_dynamics.errors import ParameterError, ShapeError
 from exo_dynamics.joints import model_rate_to_clinical_deg
 from exo_dynamics.legs import LegDynamics
+
+from .disturbances import Disturbances, noise_sequence
 
 MODES = ("sampled", "continuous")
 
@@ -180,7 +185,8 @@ def _rows(x, n: int, name: str) -> np.ndarray:
 def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, duration: float,
              settings: SimSettings = SimSettings(), pelvis_acc: PelvisFn | None = None,
              progress: Callable[[float], None] | None = None,
-             controller_reference: ReferenceFn | None = None) -> SimResult:
+             controller_reference: ReferenceFn | None = None,
+             disturbances: Disturbances | None = None, row_seeds=None) -> SimResult:
     """Integrate N rows of the closed loop from t = 0 and sample every ``output_dt``.
 
     Parameters
@@ -204,6 +210,13 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
     controller_reference : callable, optional
         t -> (q_d, qd_d, qdd_d) as the law sees it (e.g. a sampled stream); default
         ``reference``. The recorded q_d, the divergence test and so every metric use ``reference``.
+    disturbances : Disturbances, optional
+        Actuator delay and sensor noise (sampled mode only; :mod:`exo_sim.disturbances`). None
+        (default) is the undisturbed loop; ``Disturbances()`` runs the disturbed path with zero
+        disturbance and gives the same result bit for bit.
+    row_seeds : array_like of int, (N,) or (N, S), optional
+        Per-row seeds of the sensor noise (default 0..N-1; the runner passes (condition index,
+        trial)).
     """
     qa = np.array(qa0, dtype=float)
     if qa.ndim != 2 or qa.shape[1] != 6:
@@ -258,6 +271,16 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
             q_new[bad], v_new[bad] = q_old[bad], v_old[bad]
         return q_new, v_new
 
+    if disturbances is not None:
+        if not isinstance(disturbances, Disturbances):
+            raise ParameterError(f"disturbances: expected a Disturbances, got {type(disturbances).__name__}")
+        if settings.mode != "sampled" and not disturbances.is_zero:
+            raise ParameterError(f"disturbances: expected the sampled mode for a delay or sensor noise, "
+                                 f"got mode {settings.mode!r}")
+    if disturbances is not None and settings.mode == "sampled":
+        return _simulate_disturbed(dynamics, law, ref, ctrl_ref, pel, qa, qda, n, k_samples, t_out,
+                                   settings, disturbances, row_seeds, progress, out, alive,
+                                   diverged_at, check)
     t = 0.0
     step = 0  # RK4 steps taken; t = step * h exactly, no accumulated rounding
     with np.errstate(over="ignore", invalid="ignore"):
@@ -291,6 +314,88 @@ def simulate(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, qda0, dura
     return SimResult(t=t_out, q=out["q"], qd=out["qd"], tau=out["tau"], q_d=out["q_d"],
                      qd_d=out["qd_d"], diverged=~alive, diverged_at_s=diverged_at,
                      settings=settings, info={"rk4_step_s": h, "rk4_steps": step},
+                     tau_ff=out["tau_ff"], tau_fb=out["tau_fb"])
+
+
+def _simulate_disturbed(dynamics, law, ref, ctrl_ref, pel, qa, qda, n, k_samples, t_out, settings,
+                        dist: Disturbances, row_seeds, progress, out, alive, diverged_at, check
+                        ) -> SimResult:
+    """The sampled loop of :func:`simulate` with an actuator delay and sensor noise.
+
+    Control update u (time u / rate) computes the command from the state the sensors report
+    (true state + noise u); the command of update u - N is applied over period u (zero torque
+    for u < N). The feed-forward / feedback parts are computed only for the commands that are
+    applied at an output sample (recorded there), the law alone otherwise, as the undisturbed
+    loop does.
+    """
+    from collections import deque
+
+    h, sub, per_out = settings.steps()
+    delay = dist.delay_periods
+    updates = (k_samples - 1) * per_out + 1
+    seeds = np.arange(n) if row_seeds is None else np.asarray(row_seeds)
+    if seeds.ndim not in (1, 2) or seeds.shape[0] != n:
+        raise ShapeError(f"row_seeds: expected shape ({n},) or ({n}, S), got {seeds.shape}")
+    if dist.noisy:
+        pos_noise, vel_noise = noise_sequence(dist, seeds, updates)
+    parts = getattr(law, "parts", None)
+    zero = np.zeros((n, 6))
+    nan = np.full((n, 6), np.nan)
+    pending: deque = deque()
+
+    def command(u, t, q, v):
+        """Push the command of update u; return the (tau, ff, fb) applied over period u."""
+        if dist.noisy:
+            q, v = q + pos_noise[u], v + vel_noise[u]
+        q_d, qd_d, qdd_d = ctrl_ref(t)
+        p = pel(t)
+        if (u + delay) % per_out == 0:
+            if parts is None:
+                tau = law(q, v, q_d, qd_d, qdd_d, p)
+                cmd = (tau, nan, nan)
+            else:
+                cmd = tuple(parts(q, v, q_d, qd_d, qdd_d, p))
+        else:
+            cmd = (law(q, v, q_d, qd_d, qdd_d, p), None, None)
+        pending.append(cmd)
+        if u < delay:
+            return zero, zero, (zero if parts is not None else nan)
+        return pending.popleft()
+
+    t = 0.0
+    step = 0
+    u = 0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(k_samples):
+            q_d, qd_d, _ = ref(t)
+            applied = command(u, t, qa, qda)
+            u += 1
+            tau_k, ff_k, fb_k = applied
+            for key, val in (("q", qa), ("qd", qda), ("tau", tau_k), ("q_d", q_d), ("qd_d", qd_d),
+                             ("tau_ff", ff_k), ("tau_fb", fb_k)):
+                out[key][alive, k] = val[alive]
+            if progress:
+                progress((k + 1) / k_samples)
+            if k == k_samples - 1:
+                break
+            for c in range(per_out):
+                if c > 0:
+                    applied = command(u, t, qa, qda)
+                    u += 1
+                held = np.where(alive[:, None], applied[0], 0.0)
+
+                def tau_of(ts, q, v, held=held):
+                    return held, pel(ts)
+                for _ in range(sub):
+                    q_new, v_new = rk4_step(dynamics.forward, t, qa, qda, h, tau_of)
+                    step += 1
+                    t = step * h
+                    q_new[~alive], v_new[~alive] = qa[~alive], qda[~alive]
+                    qa, qda = check(t, q_new, v_new, qa, qda)
+    return SimResult(t=t_out, q=out["q"], qd=out["qd"], tau=out["tau"], q_d=out["q_d"],
+                     qd_d=out["qd_d"], diverged=~alive, diverged_at_s=diverged_at,
+                     settings=settings, info={"rk4_step_s": h, "rk4_steps": step,
+                                              "disturbances": dist.to_dict()},
                      tau_ff=out["tau_ff"], tau_fb=out["tau_fb"])
 
 
