@@ -4,7 +4,8 @@ The issue's case: 5 subjects x 3 laws x 100 Monte Carlo trials, sampled control 
 embedded normative trajectory (each subject at one speed: its paper speed, M01 at 1.2 m/s), plus
 the default study (the paper's seven conditions) in both modes for reference, and the cost of
 the controller's sampled reference modes (hermite, hold, fd at 100 Hz) as ratios against the
-exact reference measured in the same run.
+exact reference measured in the same run, and the cost of the disturbed loop (exo_sim.disturbances:
+1-period delay + sensor noise) as a ratio against the undisturbed loop.
 Usage: ``python bench/bench_experiment.py [--trials N]``.
 """
 
@@ -19,6 +20,7 @@ from exo_control.desired import ReferenceMode
 from exo_dynamics import ExoModel
 from exo_gait_player.default import default_reference
 from exo_sim import paper
+from exo_sim.disturbances import Disturbances
 from exo_sim.experiment import Condition, ExperimentSpec, run_experiment
 from exo_sim.simulate import SimSettings
 
@@ -28,8 +30,9 @@ def conditions(pairs):
                            default_reference(v, extrapolate=True), speed_m_s=v) for s, v in pairs)
 
 
-def run(label, conds, trials, modes, reference=ReferenceMode.EXACT):
-    spec = ExperimentSpec(conditions=conds, trials=trials, modes=modes, reference_mode=reference)
+def run(label, conds, trials, modes, reference=ReferenceMode.EXACT, disturbances=Disturbances()):
+    spec = ExperimentSpec(conditions=conds, trials=trials, modes=modes, reference_mode=reference,
+                          disturbances=disturbances)
     t0 = time.perf_counter()
     res = run_experiment(spec)
     wall = time.perf_counter() - t0
@@ -58,6 +61,10 @@ def main() -> None:
         w = run(f"5 subjects, sampled 1 kHz, reference {mode.value}@100Hz", five, args.trials,
                 (SimSettings("sampled", 1000.0),), mode)
         print(f"  -> {mode.value}: {w / base:.2f} x the exact reference's wall time (same run)")
+    dist = Disturbances(delay_periods=1, position_noise_sd_rad=1e-3, velocity_noise_sd_rad_s=1e-2)
+    w = run("5 subjects, sampled 1 kHz, delay 1 + sensor noise", five, args.trials,
+            (SimSettings("sampled", 1000.0),), disturbances=dist)
+    print(f"  -> disturbed loop: {w / base:.2f} x the undisturbed wall time (same run)")
 
 
 if __name__ == "__main__":

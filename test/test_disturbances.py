@@ -154,3 +154,27 @@ def test_runner_records_disturbances_and_saturation_in_every_row():
     assert plain.rows[0].rmse_deg != res.rows[0].rmse_deg
     with pytest.raises(ParameterError, match="sampled"):
         ExperimentSpec(conditions=cond, modes=(SimSettings("continuous"),), disturbances=dist)
+
+
+def test_cli_options_reach_every_row(tmp_path, capsys):
+    import json
+
+    from exo_sim.experiment_cli import main
+
+    out = tmp_path / "exp"
+    assert main(["--subject", "M01", "--speed", "1.2", "--trials", "2", "--controller", "pd", "ct",
+                 "--delay-periods", "1", "--position-noise-sd", "0.001", "--velocity-noise-sd", "0.01",
+                 "--noise-seed", "4", "--torque-limit", "60", "40", "20", "60", "40", "20",
+                 "--out", str(out), "--no-figures", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["settings"]["disturbances"] == {"delay_periods": 1, "position_noise_sd_rad": 0.001,
+                                                "velocity_noise_sd_rad_s": 0.01, "noise_seed": 4}
+    assert data["settings"]["gains"]["torque_limit"] == [60.0, 40.0, 20.0, 60.0, 40.0, 20.0]
+    rows = json.loads((out / "results.json").read_text())
+    assert len(rows) == 4
+    for r in rows:
+        assert (r["delay_periods"], r["noise_seed"], r["torque_limit_l_ankle_nm"]) == (1, 4, 20.0)
+    for s in data["summaries"]:
+        assert s["delay_periods"] == 1 and s["velocity_noise_sd_rad_s"] == 0.01
+    assert main(["--subject", "M01", "--delay-periods", "-1", "--out", str(out)]) == 2
+    assert "delay_periods: expected" in capsys.readouterr().err

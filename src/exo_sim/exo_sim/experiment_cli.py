@@ -49,6 +49,7 @@ from exo_dynamics import ExoModel, Subject
 from exo_dynamics.errors import ExoError, ParameterError
 
 from . import paper, protocol
+from .disturbances import Disturbances
 from .experiment import Condition, ExperimentSpec, run_experiment, summarize
 from .protocol import MetricWindow
 from .simulate import SimSettings
@@ -157,6 +158,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--pd-g-gravity-sign", type=_arg(_sign), default=1.0, metavar="+1|-1",
                    help="sign of PD+G's gravity term (default +1, the law as written; -1 is an "
                         "audit of the paper's PD+G result)")
+    p.add_argument("--delay-periods", type=int, default=0, metavar="N",
+                   help="actuator delay: the torque of control update k is applied over period k+N "
+                        "(zero before; sampled mode only; exo_sim.disturbances)")
+    p.add_argument("--position-noise-sd", type=float, default=0.0, metavar="RAD",
+                   help="SD of the Gaussian noise on the joint angles the law sees, rad")
+    p.add_argument("--velocity-noise-sd", type=float, default=0.0, metavar="RAD_S",
+                   help="SD of the Gaussian noise on the joint rates the law sees, rad/s")
+    p.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (per trial)")
+    p.add_argument("--torque-limit", nargs=6, type=float, metavar="NM",
+                   help="per-joint torque saturation, N m, joint order (0 = none); overrides --gains")
+    p.add_argument("--stability-map", action="store_true",
+                   help="print the stability map against control rate and delay (exo_sim.stability; "
+                        "the other options after it are that command's: --subject, --trials, --seed...)")
     p.add_argument("--audit", action="store_true",
                    help="run the fidelity audit of the readings above (writes fidelity.md and "
                         "fidelity.json into --out; default trajectories: normative)")
@@ -244,12 +258,17 @@ def build_spec(args) -> ExperimentSpec:
     holds = args.hold or (["sampled", "continuous"] if no_args_default else ["sampled"])
     modes = tuple(SimSettings(h, args.control_rate) for h in holds)
     gains = Gains.from_yaml(args.gains) if args.gains else Gains.default()
+    if args.torque_limit is not None:
+        gains = Gains(gains.kp, gains.kd, args.torque_limit, source=f"{gains.source} + --torque-limit")
+    disturbances = Disturbances(args.delay_periods, args.position_noise_sd, args.velocity_noise_sd,
+                                args.noise_seed)
     return ExperimentSpec(conditions=tuple(conditions), controllers=tuple(args.controller),
                           trials=args.trials, seed=args.seed,
                           initial_offset_deg=tuple(args.initial_offset_deg) if args.initial_offset_deg else None,
                           modes=modes, gains=gains, pelvis=args.pelvis,
                           reference_mode=args.reference, reference_rate_hz=args.reference_rate,
-                          metric_windows=(args.metrics_from,), pd_g_gravity_sign=args.pd_g_gravity_sign)
+                          metric_windows=(args.metrics_from,), pd_g_gravity_sign=args.pd_g_gravity_sign,
+                          disturbances=disturbances)
 
 
 def check_output_dir(out: Path) -> Path:
@@ -396,6 +415,11 @@ WHY_DIFFERENT = """Why the numbers differ (read with the tables above):
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--stability-map" in argv:
+        from . import stability
+
+        return stability.main([a for a in argv if a != "--stability-map"])
     args = _parser().parse_args(argv)
     try:
         out = check_output_dir(args.out)  # before the study: a bad --out loses no results

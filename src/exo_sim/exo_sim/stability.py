@@ -1,0 +1,289 @@
+"""The sampled-data stability map of the three laws against control rate and actuator delay.
+
+Theory (the fastest joint mode's velocity loop)
+-----------------------------------------------
+With a zero-order-held torque computed from the state d control periods earlier, the damping
+term of a law on a joint of inertia I gives the velocity recursion (period dt)
+
+    v[k+1] = v[k] - a v[k-d],   a = Kd dt / I   (PD, PD+G),   a = Kd dt   (CT),
+
+CT's feedback being M_aa (Kp e + Kd ed): the inertia cancels. Its characteristic polynomial
+z^(d+1) - z^d + a has all roots inside the unit circle iff
+
+    0 < a < a_crit(d) = 2 sin(pi / (2 (2 d + 1)))      (a_crit(0) = 2, a_crit(1) = 1),
+
+(:func:`critical_gain`; verified against the roots, :func:`spectral_radius`, by the tests). The
+position term (Kp dt^2, ~2e-4 at 1 kHz) and the coupling of the joints are neglected. The
+joint mode is the fastest one: ``Kd_j / I_j`` largest over the joints with I_j the diagonal
+of M_aa at the neutral configuration (the ankle, I ~ 0.028 kg m^2 for M01: Kd/I ~ 709 1/s);
+:func:`fastest_mode` also gives the largest eigenvalue of M_aa^-1 Kd (the coupled leg, ~857 1/s)
+as a second estimate.
+
+Measurement
+-----------
+:func:`measure` closes the loop (:func:`exo_sim.simulate.simulate`, sampled mode, the runner's
+divergence detection) from seeded offsets within +/- 5 deg of the reference and reports, per
+(law, rate, delay), whether any trial diverged within ``duration``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from exo_control.gains import Gains
+from exo_control.laws import DISPLAY_NAMES, LAW_NAMES, make_law
+from exo_dynamics import ExoModel
+from exo_dynamics.errors import ParameterError
+from exo_dynamics.joints import ACTIVE, JOINT_NAMES, clinical_rate_to_model
+
+from . import protocol
+from .disturbances import Disturbances
+from .simulate import SimSettings, simulate
+
+#: Default grids of the map.
+RATES_HZ: tuple[float, ...] = (100.0, 200.0, 300.0, 400.0, 500.0, 700.0, 1000.0, 1500.0, 2000.0)
+DELAYS: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+DELAY_RATE_HZ = 1000.0
+
+
+def critical_gain(delay: int) -> float:
+    """a_crit(d) = 2 sin(pi / (2 (2 d + 1))): the stability limit of v[k+1] = v[k] - a v[k-d]."""
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise ParameterError(f"delay: expected a whole number of periods >= 0, got {delay!r}")
+    return 2.0 * math.sin(math.pi / (2.0 * (2 * delay + 1)))
+
+
+def spectral_radius(a: float, delay: int) -> float:
+    """Largest |z| among the roots of z^(d+1) - z^d + a (the recursion's characteristic polynomial)."""
+    coeffs = np.zeros(delay + 2)
+    coeffs[0], coeffs[1], coeffs[-1] = 1.0, -1.0, a
+    if delay == 0:
+        coeffs = np.array([1.0, a - 1.0])
+    return float(np.abs(np.roots(coeffs)).max())
+
+
+def critical_gain_numeric(delay: int, tol: float = 1e-13) -> float:
+    """a_crit(d) by bisection on spectral_radius(a, d) = 1 over (0, 2.5) (the check of the closed form)."""
+    lo, hi = 1e-9, 2.5
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if spectral_radius(mid, delay) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """The fastest joint mode of a law's velocity loop: a = ``rate_per_s`` * dt.
+
+    Attributes
+    ----------
+    joint : str
+        Where it is (the joint of the largest Kd / I; CT: of the largest Kd).
+    inertia_kg_m2 : float or None
+        I of that joint (diagonal of M_aa at the neutral configuration); None for CT.
+    rate_per_s : float
+        Kd / I (PD, PD+G) or Kd (CT), 1/s.
+    coupled_rate_per_s : float
+        Largest eigenvalue of M_aa^-1 Kd (PD, PD+G) or Kd (CT), 1/s.
+    """
+
+    joint: str
+    inertia_kg_m2: float | None
+    rate_per_s: float
+    coupled_rate_per_s: float
+
+    def min_rate_hz(self, delay: int, coupled: bool = False) -> float:
+        """Theory: the lowest stable control rate with ``delay`` periods, Hz (a < a_crit)."""
+        return (self.coupled_rate_per_s if coupled else self.rate_per_s) / critical_gain(delay)
+
+    def max_delay(self, rate_hz: float, coupled: bool = False, limit: int = 1000) -> int:
+        """Theory: the largest stable delay at ``rate_hz``, periods (-1: unstable without delay)."""
+        a = (self.coupled_rate_per_s if coupled else self.rate_per_s) / rate_hz
+        d = -1
+        while d + 1 <= limit and a < critical_gain(d + 1):
+            d += 1
+        return d
+
+
+def fastest_mode(model: ExoModel, gains: Gains, law: str) -> Mode:
+    """The fastest velocity-loop mode of ``law`` (``pd``, ``pd_g``, ``ct``) on ``model``."""
+    if law not in LAW_NAMES:
+        raise ParameterError(f"law: expected one of {LAW_NAMES}, got {law!r}")
+    M = model.mass_matrix(model.neutral_configuration())[np.ix_(ACTIVE, ACTIVE)]
+    inertia = np.diag(M)
+    kd = np.asarray(gains.kd, dtype=float)
+    if law == "ct":
+        j = int(np.argmax(kd))
+        return Mode(JOINT_NAMES[j], None, float(kd[j]), float(kd.max()))
+    r = kd / inertia
+    j = int(np.argmax(r))
+    coupled = float(np.linalg.eigvals(np.linalg.solve(M, np.diag(kd))).real.max())
+    return Mode(JOINT_NAMES[j], float(inertia[j]), float(r[j]), coupled)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One measurement: did any trial of ``law`` diverge at ``rate_hz`` with ``delay`` periods?"""
+
+    law: str
+    rate_hz: float
+    delay: int
+    diverged: int
+    trials: int
+    first_divergence_s: float | None
+
+    @property
+    def stable(self) -> bool:
+        return self.diverged == 0
+
+
+def measure(model: ExoModel, reference, law: str, rate_hz: float, delay: int, *, trials: int = 4,
+            seed: int = 0, duration: float = 0.5, gains: Gains | None = None) -> Cell:
+    """Close the loop of ``law`` at ``rate_hz`` with ``delay`` periods and report divergence.
+
+    Trials start at q_d(0) + offsets uniform in +/- 5 deg per joint
+    (:func:`exo_sim.protocol.initial_offsets_deg`, condition 0 of ``seed``), qd(0) = qd_d(0).
+    """
+    g = gains or Gains.default()
+    dyn = model.leg_dynamics()
+    ctrl = make_law(law, dyn, g)
+    q0, qd0, _ = reference.evaluate(0.0)
+    offsets = protocol.initial_offsets_deg(seed, 0, trials, None)
+    qa0 = q0 + clinical_rate_to_model(offsets)
+    settings = SimSettings("sampled", float(rate_hz), output_dt=max(1.0, round(0.01 * rate_hz)) / rate_hz)
+    res = simulate(dyn, ctrl, reference.evaluate, qa0, np.broadcast_to(qd0, qa0.shape), duration,
+                   settings, disturbances=Disturbances(delay_periods=delay))
+    n_div = int(res.diverged.sum())
+    first = float(np.nanmin(res.diverged_at_s)) if n_div else None
+    return Cell(law, float(rate_hz), int(delay), n_div, trials, first)
+
+
+def min_stable(cells: Sequence[Cell], key) -> float | int | None:
+    """The lowest grid value from which every larger one is stable (None if the largest is not)."""
+    cells = sorted(cells, key=key)
+    best = None
+    for c in reversed(cells):
+        if not c.stable:
+            break
+        best = key(c)
+    return best
+
+
+def max_stable_delay(cells: Sequence[Cell]) -> int:
+    """The largest delay up to which every delay of the grid is stable (-1 if none is)."""
+    d = -1
+    for c in sorted(cells, key=lambda c: c.delay):
+        if not c.stable:
+            break
+        d = c.delay
+    return d
+
+
+def stability_map(model: ExoModel, reference, laws: Sequence[str] = LAW_NAMES,
+                  rates_hz: Sequence[float] = RATES_HZ, delays: Sequence[int] = DELAYS,
+                  delay_rate_hz: float = DELAY_RATE_HZ, *, trials: int = 4, seed: int = 0,
+                  duration: float = 0.5, gains: Gains | None = None) -> dict:
+    """Measure every law on the rate grid (no delay) and the delay grid (at ``delay_rate_hz``).
+
+    Returns
+    -------
+    dict
+        law -> {"mode": Mode, "rate": [Cell], "delay": [Cell]}.
+    """
+    g = gains or Gains.default()
+    out = {}
+    for law in laws:
+        out[law] = {
+            "mode": fastest_mode(model, g, law),
+            "rate": [measure(model, reference, law, r, 0, trials=trials, seed=seed, duration=duration,
+                             gains=g) for r in rates_hz],
+            "delay": [measure(model, reference, law, delay_rate_hz, d, trials=trials, seed=seed,
+                              duration=duration, gains=g) for d in delays],
+        }
+    return out
+
+
+def format_map(result: dict, delay_rate_hz: float = DELAY_RATE_HZ) -> str:
+    """The map as Markdown tables: measured verdicts beside the theory of the fastest mode."""
+    lines = []
+    laws = list(result)
+    rates = [c.rate_hz for c in result[laws[0]]["rate"]]
+    delays = [c.delay for c in result[laws[0]]["delay"]]
+    lines.append("Fastest velocity-loop mode (a = K dt):")
+    lines.append("")
+    lines.append("| Law | Joint | I (kg m^2) | K = Kd/I or Kd (1/s) | coupled eig M^-1 Kd (1/s) |")
+    lines.append("| --- | --- | --- | --- | --- |")
+    for law in laws:
+        m = result[law]["mode"]
+        inertia = f"{m.inertia_kg_m2:.4f}" if m.inertia_kg_m2 is not None else "(cancels)"
+        lines.append(f"| {DISPLAY_NAMES[law]} | {m.joint} | {inertia} | {m.rate_per_s:.1f} | "
+                     f"{m.coupled_rate_per_s:.1f} |")
+    lines += ["", "Against control rate (no delay): S stable, D diverged (diverged trials / trials):", ""]
+    lines.append("| Law | " + " | ".join(f"{r:g} Hz" for r in rates) +
+                 " | measured min stable | theory min rate (diag / coupled) |")
+    lines.append("| --- " * (len(rates) + 3) + "|")
+    for law in laws:
+        cells = result[law]["rate"]
+        m = result[law]["mode"]
+        meas = min_stable(cells, key=lambda c: c.rate_hz)
+        verdict = " | ".join("S" if c.stable else f"D {c.diverged}/{c.trials}" for c in cells)
+        lines.append(f"| {DISPLAY_NAMES[law]} | {verdict} | {meas if meas is None else f'{meas:g} Hz'} | "
+                     f"{m.min_rate_hz(0):.0f} / {m.min_rate_hz(0, True):.0f} Hz |")
+    lines += ["", f"Against actuator delay at {delay_rate_hz:g} Hz:", ""]
+    lines.append("| Law | a = K dt | " + " | ".join(f"d={d}" for d in delays) +
+                 " | measured max stable | theory max delay (diag / coupled) |")
+    lines.append("| --- " * (len(delays) + 4) + "|")
+    for law in laws:
+        cells = result[law]["delay"]
+        m = result[law]["mode"]
+        verdict = " | ".join("S" if c.stable else f"D {c.diverged}/{c.trials}" for c in cells)
+        meas = max_stable_delay(cells)
+        top = max(delays)
+        shown = f">= {top}" if meas == top else str(meas)
+        lines.append(f"| {DISPLAY_NAMES[law]} | {m.rate_per_s / delay_rate_hz:.3f} | {verdict} | {shown} | "
+                     f"{m.max_delay(delay_rate_hz)} / {m.max_delay(delay_rate_hz, True)} |")
+    lines += ["", "Theory: a_crit(d) = 2 sin(pi / (2 (2d + 1))) = " +
+              ", ".join(f"{critical_gain(d):.4f}" for d in delays) + f" for d = {delays}."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m exo_sim.stability``: print the map for M01 on the 1.2 m/s normative gait."""
+    import argparse
+    import platform
+    import time
+
+    from exo_gait_player.default import default_reference
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--subject", default="M01")
+    p.add_argument("--speed", type=float, default=1.2, help="normative gait speed, m/s")
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=0.5, help="s")
+    p.add_argument("--rates", nargs="+", type=float, default=list(RATES_HZ), metavar="HZ")
+    p.add_argument("--delays", nargs="+", type=int, default=list(DELAYS))
+    p.add_argument("--delay-rate", type=float, default=DELAY_RATE_HZ, metavar="HZ")
+    a = p.parse_args(argv)
+    t0 = time.perf_counter()
+    res = stability_map(ExoModel.from_subject(a.subject), default_reference(a.speed), rates_hz=a.rates,
+                        delays=a.delays, delay_rate_hz=a.delay_rate, trials=a.trials, seed=a.seed,
+                        duration=a.duration)
+    print(f"Stability map: subject {a.subject}, normative gait {a.speed:g} m/s, Table-2 gains, "
+          f"{a.trials} trials (offsets +/-5 deg, seed {a.seed}), {a.duration:g} s, divergence as the runner")
+    print()
+    print(format_map(res, a.delay_rate))
+    print()
+    print(f"({time.perf_counter() - t0:.0f} s on {platform.node()}, {platform.processor() or platform.machine()})")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
