@@ -39,6 +39,7 @@ from . import protocol
 from .metrics import ColumnAccess, MetricValues, improvement_percent, mean_std, trial_metrics
 from .protocol import OFFSET_RANGE_DEG, MetricSpec, MetricWindow
 from .disturbances import Disturbances
+from .mismatch import ModelMismatch
 from .simulate import RowPelvis, RowReferences, SimSettings, simulate
 
 __all__ = ["OFFSET_RANGE_DEG", "Condition", "ExperimentSpec", "ExperimentResult", "Reading",
@@ -99,6 +100,8 @@ class Reading:
     torque_limit_nm : tuple of 6 float or None
         The per-joint saturation the laws applied, N m (0 = none on that joint); None: no
         saturation on any joint (or not known: bags).
+    model_mismatch : ModelMismatch
+        How the controller's model was made wrong (:mod:`exo_sim.mismatch`; exact by default).
     """
 
     reference_mode: ReferenceMode = ReferenceMode.EXACT
@@ -107,6 +110,7 @@ class Reading:
     pd_g_gravity_sign: float = 1.0
     disturbances: Disturbances = Disturbances()
     torque_limit_nm: tuple[float, ...] | None = None
+    model_mismatch: ModelMismatch = ModelMismatch()
 
     @property
     def is_default(self) -> bool:
@@ -124,6 +128,8 @@ class Reading:
         extra = "" if self.disturbances.is_zero else f", disturbances {self.disturbances.label}"
         if self.torque_limit_nm is not None:
             extra += f", torque limit {list(self.torque_limit_nm)} N m"
+        if not self.model_mismatch.is_exact:
+            extra += f", controller model {self.model_mismatch.label}"
         return (f"reference {self.reference_label}, metrics from {self.metrics_from.label}, "
                 f"PD+G gravity {self.pd_g_gravity_sign:+g}{extra}")
 
@@ -134,6 +140,7 @@ class Reading:
         out.update(self.disturbances.to_dict())
         lim = self.torque_limit_nm or (0.0,) * 6
         out.update({f"torque_limit_{j}_nm": v for j, v in zip(JOINT_NAMES, lim)})
+        out.update(self.model_mismatch.to_dict())
         return out
 
 
@@ -159,6 +166,7 @@ class ExperimentSpec:
     metric_windows: tuple[MetricWindow, ...] = (MetricWindow(),)
     pd_g_gravity_sign: float = 1.0
     disturbances: Disturbances = Disturbances()
+    model_mismatch: ModelMismatch = ModelMismatch()
 
     def __post_init__(self) -> None:
         if not self.conditions:
@@ -186,6 +194,8 @@ class ExperimentSpec:
             raise ParameterError(f"metric_windows: expected one or more MetricWindow, got {self.metric_windows!r}")
         if not isinstance(self.disturbances, Disturbances):
             raise ParameterError(f"disturbances: expected a Disturbances, got {self.disturbances!r}")
+        if not isinstance(self.model_mismatch, ModelMismatch):
+            raise ParameterError(f"model_mismatch: expected a ModelMismatch, got {self.model_mismatch!r}")
         if not self.disturbances.is_zero and any(m.mode != "sampled" for m in self.modes):
             raise ParameterError(f"disturbances: expected only sampled modes with a delay or sensor "
                                  f"noise, got {[m.label for m in self.modes]}")
@@ -204,7 +214,8 @@ class ExperimentSpec:
         sampled = self.reference_mode.sampled
         return Reading(self.reference_mode, float(self.reference_rate_hz) if sampled else None,
                        window, float(self.pd_g_gravity_sign), self.disturbances,
-                       tuple(float(x) for x in self.gains.torque_limit) if self.gains.saturated else None)
+                       tuple(float(x) for x in self.gains.torque_limit) if self.gains.saturated else None,
+                       self.model_mismatch)
 
     def describe(self) -> dict:
         """The settings as plain data (JSON-serialisable)."""
@@ -224,6 +235,7 @@ class ExperimentSpec:
             "metrics_from": [w.label for w in self.metric_windows],
             "pd_g_gravity_sign": self.pd_g_gravity_sign,
             "disturbances": self.disturbances.to_dict(),
+            "model_mismatch": self.model_mismatch.to_dict(),
             "metrics_error_against": "the exact reference (whatever the controller saw)",
         }
 
@@ -326,7 +338,8 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     n = spec.trials
     counts = [n] * len(conds)
     plant = LegDynamics.stack([c.plant for c in conds], counts)
-    controller = LegDynamics.stack([c.controller_model or c.plant for c in conds], counts)
+    controller = LegDynamics.stack([spec.model_mismatch.controller_model(c.controller_model or c.plant)
+                                    for c in conds], counts)
     refs = RowReferences([c.reference for c in conds], counts)
     pelvis = RowPelvis([c.reference for c in conds], counts) if spec.pelvis == "prescribed" else None
     offsets = np.concatenate([spec.offsets_deg(i) for i in range(len(conds))])

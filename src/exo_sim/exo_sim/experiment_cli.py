@@ -50,6 +50,7 @@ from exo_dynamics.errors import ExoError, ParameterError
 
 from . import paper, protocol
 from .disturbances import Disturbances
+from .mismatch import ModelMismatch
 from .experiment import Condition, ExperimentSpec, run_experiment, summarize
 from .protocol import MetricWindow
 from .simulate import SimSettings
@@ -168,6 +169,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (per trial)")
     p.add_argument("--torque-limit", nargs=6, type=float, metavar="NM",
                    help="per-joint torque saturation, N m, joint order (0 = none); overrides --gains")
+    p.add_argument("--controller-mass-error", type=float, default=0.0, metavar="FRACTION",
+                   help="model mismatch: every segment mass of the controller's model x (1 + FRACTION) "
+                        "(exo_sim.mismatch; default 0, the exact model)")
+    p.add_argument("--controller-without-exoskeleton", action="store_true",
+                   help="model mismatch: the exoskeleton masses unknown to the controller")
     p.add_argument("--stability-map", action="store_true",
                    help="print the stability map against control rate and delay (exo_sim.stability; "
                         "the other options after it are that command's: --subject, --trials, --seed...)")
@@ -268,7 +274,9 @@ def build_spec(args) -> ExperimentSpec:
                           modes=modes, gains=gains, pelvis=args.pelvis,
                           reference_mode=args.reference, reference_rate_hz=args.reference_rate,
                           metric_windows=(args.metrics_from,), pd_g_gravity_sign=args.pd_g_gravity_sign,
-                          disturbances=disturbances)
+                          disturbances=disturbances,
+                          model_mismatch=ModelMismatch(args.controller_mass_error,
+                                                       not args.controller_without_exoskeleton))
 
 
 def check_output_dir(out: Path) -> Path:
