@@ -38,6 +38,8 @@ from exo_dynamics.legs import LegDynamics
 from . import protocol
 from .metrics import ColumnAccess, MetricValues, improvement_percent, mean_std, trial_metrics
 from .protocol import OFFSET_RANGE_DEG, MetricSpec, MetricWindow
+from .disturbances import Disturbances
+from .mismatch import ModelMismatch
 from .simulate import RowPelvis, RowReferences, SimSettings, simulate
 
 __all__ = ["OFFSET_RANGE_DEG", "Condition", "ExperimentSpec", "ExperimentResult", "Reading",
@@ -93,12 +95,22 @@ class Reading:
         Where the metrics start in each cycle.
     pd_g_gravity_sign : float
         +1 (the law as written) or -1 (the audit of the paper's PD+G result).
+    disturbances : Disturbances
+        Actuator delay and sensor noise of the sampled loop (:mod:`exo_sim.disturbances`).
+    torque_limit_nm : tuple of 6 float or None
+        The per-joint saturation the laws applied, N m (0 = none on that joint); None: no
+        saturation on any joint (or not known: bags).
+    model_mismatch : ModelMismatch
+        How the controller's model was made wrong (:mod:`exo_sim.mismatch`; exact by default).
     """
 
     reference_mode: ReferenceMode = ReferenceMode.EXACT
     reference_rate_hz: float | None = None
     metrics_from: MetricWindow = MetricWindow()
     pd_g_gravity_sign: float = 1.0
+    disturbances: Disturbances = Disturbances()
+    torque_limit_nm: tuple[float, ...] | None = None
+    model_mismatch: ModelMismatch = ModelMismatch()
 
     @property
     def is_default(self) -> bool:
@@ -113,13 +125,23 @@ class Reading:
     @property
     def label(self) -> str:
         """One line naming the reading, e.g. ``reference hold@100Hz, metrics from 0.3 s, PD+G gravity -1``."""
+        extra = "" if self.disturbances.is_zero else f", disturbances {self.disturbances.label}"
+        if self.torque_limit_nm is not None:
+            extra += f", torque limit {list(self.torque_limit_nm)} N m"
+        if not self.model_mismatch.is_exact:
+            extra += f", controller model {self.model_mismatch.label}"
         return (f"reference {self.reference_label}, metrics from {self.metrics_from.label}, "
-                f"PD+G gravity {self.pd_g_gravity_sign:+g}")
+                f"PD+G gravity {self.pd_g_gravity_sign:+g}{extra}")
 
     def to_dict(self) -> dict:
-        return {"reference_mode": self.reference_mode.value, "reference_rate_hz": self.reference_rate_hz,
-                "metrics_from": self.metrics_from.label,
-                "pd_g_gravity_sign": self.pd_g_gravity_sign}
+        out = {"reference_mode": self.reference_mode.value, "reference_rate_hz": self.reference_rate_hz,
+               "metrics_from": self.metrics_from.label,
+               "pd_g_gravity_sign": self.pd_g_gravity_sign}
+        out.update(self.disturbances.to_dict())
+        lim = self.torque_limit_nm or (0.0,) * 6
+        out.update({f"torque_limit_{j}_nm": v for j, v in zip(JOINT_NAMES, lim)})
+        out.update(self.model_mismatch.to_dict())
+        return out
 
 
 @dataclass(frozen=True)
@@ -143,6 +165,8 @@ class ExperimentSpec:
     reference_rate_hz: float = 100.0
     metric_windows: tuple[MetricWindow, ...] = (MetricWindow(),)
     pd_g_gravity_sign: float = 1.0
+    disturbances: Disturbances = Disturbances()
+    model_mismatch: ModelMismatch = ModelMismatch()
 
     def __post_init__(self) -> None:
         if not self.conditions:
@@ -168,6 +192,13 @@ class ExperimentSpec:
             raise ParameterError(f"pd_g_gravity_sign: expected +1 or -1, got {self.pd_g_gravity_sign!r}")
         if not self.metric_windows or not all(isinstance(w, MetricWindow) for w in self.metric_windows):
             raise ParameterError(f"metric_windows: expected one or more MetricWindow, got {self.metric_windows!r}")
+        if not isinstance(self.disturbances, Disturbances):
+            raise ParameterError(f"disturbances: expected a Disturbances, got {self.disturbances!r}")
+        if not isinstance(self.model_mismatch, ModelMismatch):
+            raise ParameterError(f"model_mismatch: expected a ModelMismatch, got {self.model_mismatch!r}")
+        if not self.disturbances.is_zero and any(m.mode != "sampled" for m in self.modes):
+            raise ParameterError(f"disturbances: expected only sampled modes with a delay or sensor "
+                                 f"noise, got {[m.label for m in self.modes]}")
         for c in self.conditions:
             protocol.check_period(c.period, f"condition {c.label}: period")
             for w in self.metric_windows:
@@ -182,7 +213,9 @@ class ExperimentSpec:
         """The :class:`Reading` of results computed over ``window``."""
         sampled = self.reference_mode.sampled
         return Reading(self.reference_mode, float(self.reference_rate_hz) if sampled else None,
-                       window, float(self.pd_g_gravity_sign))
+                       window, float(self.pd_g_gravity_sign), self.disturbances,
+                       tuple(float(x) for x in self.gains.torque_limit) if self.gains.saturated else None,
+                       self.model_mismatch)
 
     def describe(self) -> dict:
         """The settings as plain data (JSON-serialisable)."""
@@ -201,6 +234,8 @@ class ExperimentSpec:
             "reference_rate_hz": self.reference_rate_hz if self.reference_mode.sampled else None,
             "metrics_from": [w.label for w in self.metric_windows],
             "pd_g_gravity_sign": self.pd_g_gravity_sign,
+            "disturbances": self.disturbances.to_dict(),
+            "model_mismatch": self.model_mismatch.to_dict(),
             "metrics_error_against": "the exact reference (whatever the controller saw)",
         }
 
@@ -303,7 +338,8 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     n = spec.trials
     counts = [n] * len(conds)
     plant = LegDynamics.stack([c.plant for c in conds], counts)
-    controller = LegDynamics.stack([c.controller_model or c.plant for c in conds], counts)
+    controller = LegDynamics.stack([spec.model_mismatch.controller_model(c.controller_model or c.plant)
+                                    for c in conds], counts)
     refs = RowReferences([c.reference for c in conds], counts)
     pelvis = RowPelvis([c.reference for c in conds], counts) if spec.pelvis == "prescribed" else None
     offsets = np.concatenate([spec.offsets_deg(i) for i in range(len(conds))])
@@ -311,6 +347,7 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     qa0 = q0 + clinical_rate_to_model(offsets)
     duration = max(c.period for c in conds)
     ctrl_ref = controller_reference(spec, duration)
+    row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in range(n)])
     jobs = [(law, mode) for mode in spec.modes for law in spec.controllers]
     rows: list[TrialRow] = []
     traces = {}
@@ -322,8 +359,10 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
             if progress:
                 progress((j + f) / len(jobs))
 
+        disturbed = not spec.disturbances.is_zero and mode.mode == "sampled"
         res = simulate(plant, law, refs, qa0, qd0, duration, mode, pelvis_acc=pelvis, progress=tick,
-                       controller_reference=ctrl_ref)
+                       controller_reference=ctrl_ref,
+                       disturbances=spec.disturbances if disturbed else None, row_seeds=row_seeds)
         simulated += duration * len(qa0)
         err = res.error_deg
         for ci, cond in enumerate(conds):
