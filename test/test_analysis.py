@@ -200,3 +200,10 @@ def test_losses_are_reported(tmp_path):
     text = "\n".join(problems[str(path)])
     assert "the recorder lost 4 message(s) (publishers' sequence numbers): /joint_states 4" in text
     assert f"/joint_states: 4 of the {n + 4} states the plant published are not in the bag" in text
+
+
+def test_cli_out_checked_before_any_bag_is_read(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert analyze_main([str(tmp_path / "no_bag"), "--out", str(tmp_path / "file")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"exo-analyze: --out {tmp_path / 'file'}: expected a folder for the results, got an existing file"]

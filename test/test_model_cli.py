@@ -32,3 +32,11 @@ def test_errors(capsys):
     assert "expected one of" in capsys.readouterr().err
     assert main(["--urdf", "x.urdf"]) == 2  # five presets, one URDF
     assert "expected exactly one subject" in capsys.readouterr().err
+
+
+def test_urdf_to_an_unwritable_path_is_one_line(tmp_path, capsys):
+    from exo_dynamics.cli import main
+
+    assert main(["--subject", "M01", "--urdf", str(tmp_path / "no_such_dir" / "m.urdf")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("exo-model: error: --urdf ") and "expected a writable file path" in err[0]
