@@ -88,6 +88,9 @@ class Recorder(Node):
         settings = p["settings_json"]
         self.progress_every = p["progress_every_n"]
         self.drain_timeout = p["drain_timeout_s"]
+        from exo_ros_common import stop
+
+        stop.set_grace(self.drain_timeout + 10.0)  # finishing a large bag takes a while
         # flattened for metadata.yaml readers, and verbatim (typed) for exo-analyze
         self.writer = BagWriter(bag_dir, compression=p["compression"], flush_period_s=p["flush_period_s"],
                                 settings={**json.loads(settings), "settings_json": settings})

@@ -422,7 +422,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    stop.install()
+    stop.install(watchdog=False)  # its own stop takes the nodes' stop timeouts, in order
     args = _parser().parse_args(argv)
     try:
         files = validate(args)

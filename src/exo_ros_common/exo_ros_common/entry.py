@@ -17,11 +17,12 @@ from typing import Callable
 from . import stop
 
 
-def lazy_main(module: str) -> Callable[..., int]:
-    """A ``main(args=None) -> int`` that installs the stop handlers, then runs ``module.main``."""
+def lazy_main(module: str, watchdog: bool = True) -> Callable[..., int]:
+    """A ``main(args=None) -> int`` that installs the stop handlers (and the stop watchdog, see
+    :func:`exo_ros_common.stop.install`), then runs ``module.main``."""
 
     def main(args: list[str] | None = None) -> int:
-        stop.install()
+        stop.install(watchdog=watchdog)
         if stop.requested():  # a signal held back during the interpreter's start-up
             stop.ignore()
             return 0

@@ -18,29 +18,67 @@ delivered to them. ``exo-bringup`` and the test harness do this.
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
+import threading
+import time
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Longest time from a stop signal to the process's end, s: past it the process is stuck in
+#: native code (a DDS call that never returns, seen once in 80 stops on a loaded machine), and the
+#: watchdog says where and ends it. A node that legitimately needs longer (the recorder finishing
+#: a large bag) raises it with :func:`set_grace`.
+DEFAULT_GRACE_S = 1.8
 _received: list[int] = []
 _installed = False
+_grace = [DEFAULT_GRACE_S]
 
 
 def _on_signal(signum, frame) -> None:  # noqa: ARG001 - the signal module's signature
     _received.append(signum)
 
 
-def install() -> None:
+def install(watchdog: bool = True) -> None:
     """Record SIGINT / SIGTERM instead of acting on them; deliver any signal held back so far.
 
     Idempotent. Leaves the handlers in place until the process exits (a second signal during
-    shutdown is then harmless too).
+    shutdown is then harmless too). With ``watchdog``, a thread woken by the signal itself (the
+    interpreter's C-level handler writes to a wake-up pipe even while the main thread is blocked
+    in native code, when no Python handler can run) ends the process if it is still alive
+    :func:`set_grace` seconds later, after printing every thread's stack.
     """
     global _installed
     if not _installed:
         for s in STOP_SIGNALS:
             signal.signal(s, _on_signal)
+        if watchdog:
+            r, w = os.pipe()
+            os.set_blocking(w, False)
+            signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+            threading.Thread(target=_watchdog, args=(r,), name="exo-stop-watchdog", daemon=True).start()
         _installed = True
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
+def set_grace(seconds: float) -> None:
+    """How long the stop may take before the watchdog ends the process, s."""
+    _grace[0] = float(seconds)
+
+
+def _watchdog(fd: int) -> None:
+    try:
+        os.read(fd, 1)  # a stop signal arrived
+    except OSError:
+        return
+    time.sleep(_grace[0])
+    import faulthandler
+
+    sys.stderr.write(f"exo: the stop did not complete within {_grace[0]:g} s of the signal (stuck in native "
+                     f"code); ending the process. Where each thread was:\n")
+    sys.stderr.flush()
+    faulthandler.dump_traceback(all_threads=True)
+    os._exit(0)
 
 
 def requested() -> bool:
