@@ -10,5 +10,6 @@ gait_player:
     start_time_s: 0.0       # s, clock time of phase 0 of the first cycle; with use_sim_time
                             # false (real time), 0 = once wait_for_topics hold, + realtime_lead_s
     realtime_lead_s: 1.0    # s, real time only: from "every subscriber is there" to phase 0
-    wait_for_topics: [""]   # real time only: "/topic=count" subscriber counts before phase 0
-                            # ([""] = none; exo-bringup waits for the plant, controller, recorder)
+    wait_for_topics: ["/desired_joint_states=1"]  # announce the run once the stream has a matched
+                            # subscriber (the recorder: no first sample lost); real time: phase 0 then
+                            # + realtime_lead_s; [""] = no wait (no recorder in the graph)

@@ -83,7 +83,10 @@ class GaitPlayer(Node):
         return own[topic].get_subscription_count() if topic in own else self.count_subscribers(topic)
 
     def on_ready_check(self) -> None:
-        if not all(self._count(t) >= c for t, c in self.wait_for):
+        missing = [f"{t}={c}" for t, c in self.wait_for if self._count(t) < c]
+        if missing:
+            self.get_logger().info(f"waiting for subscribers before the run: {missing}",
+                                   throttle_duration_sec=5.0)
             return
         self.destroy_timer(self.ready_timer)
         if self.epoch_ns is None:  # wall clock: phase 0 = now + realtime_lead_s

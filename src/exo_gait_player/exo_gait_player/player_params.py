@@ -29,6 +29,8 @@ PLAYER = NodeParameters(
                   number(lo=0.0, unit="s")),
         ParamSpec("realtime_lead_s", 1.0, "wall-clock runs: seconds from 'every subscriber is there' to "
                   "phase 0 (time for the plant to start its clock)", number(lo=0.0, hi=600.0, unit="s")),
-        ParamSpec("wait_for_topics", [""], "wall-clock runs: topic=count subscriber counts to wait for before "
-                  "announcing phase 0 ([''] = none)", _wait_check),
+        ParamSpec("wait_for_topics", ["/desired_joint_states=1"], "topic=count subscriber counts to wait for "
+                  "before announcing the run (own topics: matched subscriptions), so that the first samples "
+                  "reach the recorder; wall-clock runs: phase 0 = then + realtime_lead_s; [''] = none",
+                  _wait_check),
     ))
