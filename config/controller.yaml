@@ -21,5 +21,8 @@ exo_controller:
     # controller_state (reference, feedback, error, output) for every n-th state: 10 = 100 Hz at
     # the 1 kHz loop, enough for live plots; 1 = every state (costs a DDS message per step)
     state_every_n: 10
+    # answer states once the commands have this many matched subscriptions (exo-bringup: 2,
+    # the plant and the recorder: no command published before the recorder hears it); 0 = no wait
+    wait_command_subscribers: 0
     exoskeleton: true     # add the exoskeleton component masses
     controller_name: exo_controller  # topic prefix: /<controller_name>/commands, /controller_state

@@ -203,7 +203,7 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
     if args.initial_offset_deg:
         plant["initial_offset_deg"] = [float(x) for x in args.initial_offset_deg]
     ctrl = {"controller": controller, "subject": args.controller_subject or args.subject,
-            "pelvis": args.pelvis}
+            "pelvis": args.pelvis, "wait_command_subscribers": 2}  # the plant and the recorder
     recorder = {"bag_dir": str(bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}
     return {"recorder": recorder, "exo_controller": ctrl, "gait_player": player, "plant_simulator": plant}
 

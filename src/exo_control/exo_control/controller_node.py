@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -72,7 +73,9 @@ class Controller(Node):
         self.epoch_ns = 0
         self.last_stamp_ns = 0  # stamp of the last state answered (the time of a law switch)
         self.answered = 0
-        self.pending: JointState | None = None
+        self.pending: bytes | None = None
+        self.wait_subscribers = p["wait_command_subscribers"]
+        self.retry = None
         self.bad_messages = 0
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
         self.cmd_pub = self.create_publisher(Float64MultiArray, commands_topic(name), STREAM_QOS)
@@ -126,8 +129,11 @@ class Controller(Node):
 
     def on_state(self, data: bytes) -> None:
         """A measured state (serialized JointState, decoded by exo_ros_common.wire)."""
-        if self.reference is None:
-            self.pending = data  # answered when the reference arrives
+        if self.reference is None or self.cmd_pub.get_subscription_count() < self.wait_subscribers:
+            self.pending = data  # answered when the reference arrives and the commands are heard
+            if self.reference is not None and self.retry is None:
+                self.retry = self.create_timer(0.01, self._retry_pending,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             return
         try:
             view = self.decoder.decode(data)
@@ -146,6 +152,15 @@ class Controller(Node):
         self.answered += 1
         if (self.answered - 1) % self.state_every == 0:
             self.state_pub.publish(self._state_msg(time_msg(ns), t, q_d, qd_d, qdd_d, qa, qda, tau))
+
+    def _retry_pending(self) -> None:
+        if self.cmd_pub.get_subscription_count() < self.wait_subscribers:
+            return
+        self.destroy_timer(self.retry)
+        self.retry = None
+        if self.pending is not None:
+            data, self.pending = self.pending, None
+            self.on_state(data)
 
     def _state_msg(self, stamp, t, q_d, qd_d, qdd_d, qa, qda, tau) -> JointTrajectory:
         o = self.order
