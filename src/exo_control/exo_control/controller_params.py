@@ -4,7 +4,7 @@ this one table). Defaults and units as in ``config/controller.yaml`` (the paper'
 from __future__ import annotations
 
 from exo_dynamics.joints import JOINT_NAMES
-from exo_ros_common.params import NodeParameters, ParamSpec, integer, one_of, vector
+from exo_ros_common.params import NodeParameters, ParamSpec, integer, one_of, permutation_of, vector
 
 from .laws import LAW_NAMES
 
@@ -13,17 +13,12 @@ TABLE2_KP = [400.0, 300.0, 200.0, 400.0, 300.0, 200.0]
 TABLE2_KD = [40.0, 30.0, 20.0, 40.0, 30.0, 20.0]
 
 
-def _joints_check(v):
-    return None if sorted(v) == sorted(JOINT_NAMES) else \
-        f"expected the six joints {list(JOINT_NAMES)} in any order, got {list(v)}"
-
-
 CONTROLLER = NodeParameters(
     node="exo_controller", executable="exo-controller", package="exo_control",
     module="exo_control.entry:controller", params_file="controller.yaml", specs=(
         ParamSpec("controller", "ct", "control law: pd | pd_g | ct (changeable at run time)",
                   one_of(*LAW_NAMES), read_only=False),
-        ParamSpec("joints", list(JOINT_NAMES), "joint order of the effort command array", _joints_check),
+        ParamSpec("joints", list(JOINT_NAMES), "joint order of the effort command array", permutation_of(JOINT_NAMES)),
         ParamSpec("kp", TABLE2_KP, "proportional gains, N m/rad (joints order; changeable at run time)",
                   vector(6, lo=0.0, lo_open=True, unit="N m/rad"), read_only=False),
         ParamSpec("kd", TABLE2_KD, "derivative gains, N m s/rad (joints order; changeable at run time)",

@@ -26,6 +26,7 @@ from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.interfaces import DESIRED, LATCHED_QOS, REFERENCE, STREAM_QOS
 from exo_ros_common.messages import joint_state
 from exo_ros_common.node_main import declare_all, run
+from exo_ros_common.params import parse_topic_counts
 
 from .player_params import PLAYER
 from .reference import GaitReference, encode_broadcast
@@ -50,7 +51,7 @@ class GaitPlayer(Node):
             self.reference = default_reference(speed, extrapolate=True)
         self.wall = not self.get_parameter("use_sim_time").value
         self.lead = lead
-        self.wait_for = [(t, int(c or 1)) for t, _, c in (e.partition("=") for e in p["wait_for_topics"] if e)]
+        self.wait_for = parse_topic_counts(p["wait_for_topics"], allow_empty=True)
         self.epoch_ns: int | None = None
         if not (start <= 0 and self.wall):  # a given phase 0 (simulated time: 0 is the clock's start)
             if self.wall and start < time.time():

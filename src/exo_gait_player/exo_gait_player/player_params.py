@@ -3,17 +3,9 @@ this one table). Defaults and units as in ``config/gait_player.yaml``."""
 
 from __future__ import annotations
 
-from exo_ros_common.params import NodeParameters, ParamSpec, integer, number
+from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, topic_counts
 
 
-def _wait_check(v):
-    for e in v:
-        if e == "":
-            continue
-        topic, _, count = str(e).partition("=")
-        if not topic.startswith("/") or not (count or "1").isdigit():
-            return f"expected entries '/topic=count', got {e!r}"
-    return None
 
 PLAYER = NodeParameters(
     node="gait_player", executable="exo-gait-player", package="exo_gait_player",
@@ -32,5 +24,5 @@ PLAYER = NodeParameters(
         ParamSpec("wait_for_topics", ["/desired_joint_states=1"], "topic=count subscriber counts to wait for "
                   "before announcing the run (own topics: matched subscriptions), so that the first samples "
                   "reach the recorder; wall-clock runs: phase 0 = then + realtime_lead_s; [''] = none",
-                  _wait_check),
+                  topic_counts(allow_empty=True)),
     ))

@@ -239,3 +239,38 @@ def vector(n: int, *, lo: float | None = None, lo_open: bool = False, unit: str 
             return f"expected {n} finite numbers{bound}{' ' + unit if unit else ''}{order}, got {v!r}"
         return None
     return check
+
+
+def parse_topic_counts(entries, allow_empty: bool = False) -> list[tuple[str, int]] | str:
+    """``/topic=count`` entries (``wait_for_topics``) as (topic, count) pairs, or the reason they
+    are malformed. With ``allow_empty``, ``""`` entries are skipped (``[""]`` spells "none": ROS
+    cannot type an empty list)."""
+    if not isinstance(entries, (list, tuple)):
+        return "expected a list of '/topic=count' strings"
+    out = []
+    for e in entries:
+        if allow_empty and e == "":
+            continue
+        topic, _, count = str(e).partition("=")
+        if not topic.startswith("/") or not (count or "1").isdigit():
+            return f"expected entries '/topic=count', got {e!r}"
+        out.append((topic, int(count or 1)))
+    return out
+
+
+def topic_counts(allow_empty: bool = False) -> Check:
+    """A check for :func:`parse_topic_counts` entries."""
+    def check(v):
+        parsed = parse_topic_counts(v, allow_empty)
+        return parsed if isinstance(parsed, str) else None
+    return check
+
+
+def permutation_of(names: Sequence[str], what: str = "joints") -> Check:
+    """The given names, each once, in any order."""
+    names = list(names)
+
+    def check(v):
+        return None if sorted(v) == sorted(names) else \
+            f"expected the {len(names)} {what} {names} in any order, got {list(v)}"
+    return check

@@ -4,26 +4,12 @@ read this one table). Defaults and units as in ``config/plant.yaml``."""
 from __future__ import annotations
 
 from exo_dynamics.joints import JOINT_NAMES
-from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, one_of
+from exo_ros_common.params import (NodeParameters, ParamSpec, integer, number, one_of,
+                                   parse_topic_counts, permutation_of, topic_counts)
 
+parse_wait = parse_topic_counts  # (the plant node parses its wait_for_topics with it)
 DEFAULT_WAIT = ["/clock=2", "/joint_states=2", "/exo_controller/commands=2",
                 "/exo_controller/controller_state=1", "/desired_joint_states=1", "/exo_sim/events=1"]
-
-
-def parse_wait(entries) -> list[tuple[str, int]] | str:
-    """``topic=count`` entries as (topic, count) pairs, or the reason they are malformed."""
-    out = []
-    for e in entries:
-        topic, _, count = str(e).partition("=")
-        if not topic.startswith("/") or not (count or "1").isdigit():
-            return f"expected entries '/topic=count', got {e!r}"
-        out.append((topic, int(count or 1)))
-    return out
-
-
-def _wait_check(v):
-    parsed = parse_wait(v) if isinstance(v, (list, tuple)) else "expected a list of '/topic=count' strings"
-    return parsed if isinstance(parsed, str) else None
 
 
 def _offsets_check(v):
@@ -32,11 +18,6 @@ def _offsets_check(v):
     ok = isinstance(v, (list, tuple)) and len(v) == 6 and all(
         isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) < 90 for x in v)
     return None if ok else f"expected 6 finite offsets in clinical degrees (|x| < 90, order {list(JOINT_NAMES)}), got {v!r}"
-
-
-def _joints_check(v):
-    return None if sorted(v) == sorted(JOINT_NAMES) else \
-        f"expected the six joints {list(JOINT_NAMES)} in any order, got {list(v)}"
 
 
 PLANT = NodeParameters(
@@ -68,9 +49,9 @@ PLANT = NodeParameters(
                   number(lo=0.0, unit="N m s/rad")),
         ParamSpec("controller_name", "exo_controller", "topic prefix of the commands: /<name>/commands"),
         ParamSpec("joints", list(JOINT_NAMES), "joint order of the command array (the controller's `joints`)",
-                  _joints_check),
+                  permutation_of(JOINT_NAMES)),
         ParamSpec("wait_for_topics", DEFAULT_WAIT, "topic=count: subscriber counts to wait for before starting",
-                  _wait_check),
+                  topic_counts()),
         ParamSpec("startup_timeout_s", 60.0, "give up waiting for the reference and the subscribers, s",
                   number(lo=0.0, lo_open=True, unit="s")),
         ParamSpec("executor", "events", "events (rclpy EventsExecutor) | single", one_of("events", "single")),
