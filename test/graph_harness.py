@@ -24,7 +24,7 @@ from pathlib import Path
 import yaml
 
 from exo_bringup.nodes import CONTROLLER, PLANT, PLAYER, RECORDER
-from exo_dynamics.config import config_path
+from exo_bringup.params_files import params_file
 from exo_ros_common.stop import block_for_child
 
 NODES = {"recorder": RECORDER, "controller": CONTROLLER, "player": PLAYER, "plant": PLANT}
@@ -43,7 +43,7 @@ def ros_env(domain: int, tmp: Path) -> dict:
 def node_command(key: str, *param_files) -> list[str]:
     table = NODES[key]
     module, entry = table.module.split(":")
-    cmd = [sys.executable, "-m", module, entry, "--ros-args", "--params-file", str(config_path(table.params_file))]
+    cmd = [sys.executable, "-m", module, entry, "--ros-args", "--params-file", str(params_file(table.params_file))]
     for f in param_files:
         cmd += ["--params-file", str(f)]
     return cmd

@@ -1,6 +1,8 @@
 """Every bad exo-bringup input is one line naming the option or file, node and field, found
 before any node starts (exit code 2, no traceback, no ROS domain taken)."""
 
+from pathlib import Path
+
 import pytest
 
 from exo_bringup.bringup import main as bringup
@@ -82,11 +84,11 @@ def test_bad_input_is_one_line_before_anything_starts(tmp_path, capsys, case):
 
 def test_the_shipped_configuration_is_valid_and_matches_the_tables():
     """config/<node>.yaml holds exactly the node's parameters (no typo, no missing one), valid."""
-    from exo_dynamics.config import config_path
+    from exo_bringup.params_files import params_file
     from exo_ros_common.params import read_parameter_file
 
     for table in NODES:
-        sections = read_parameter_file(config_path(table.params_file))
+        sections = read_parameter_file(params_file(table.params_file))
         assert list(sections) == [table.node]
         values = sections[table.node]
         assert table.errors(values, table.params_file) == []
@@ -101,6 +103,28 @@ def test_controller_defaults_are_the_papers_table2():
     from exo_control.controller_params import CONTROLLER, TABLE2_KD, TABLE2_KP
     from exo_control.gains import Gains
 
+    from exo_bringup.params_files import params_file
+
     g = Gains.default()
     assert g.kp.tolist() == TABLE2_KP == CONTROLLER["kp"].default
     assert g.kd.tolist() == TABLE2_KD == CONTROLLER["kd"].default
+    shipped = Gains.from_yaml(params_file(CONTROLLER.params_file))  # the node's parameter file
+    assert shipped.kp.tolist() == TABLE2_KP and shipped.kd.tolist() == TABLE2_KD
+    assert shipped.torque_limit.tolist() == g.torque_limit.tolist() == [0.0] * 6
+
+
+def test_node_parameter_files_are_found_in_the_checkout_or_the_override(tmp_path, monkeypatch):
+    from exo_bringup.params_files import params_file, params_file_candidates
+    from exo_dynamics.errors import ConfigFileError
+
+    monkeypatch.delenv("EXO_CONFIG_DIR", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)  # the editable venv: no ament share
+    repo = Path(__file__).resolve().parents[1]
+    assert params_file("plant.yaml") == repo / "config" / "plant.yaml"
+    (tmp_path / "plant.yaml").write_text("exo_plant:\n  ros__parameters: {}\n")
+    monkeypatch.setenv("EXO_CONFIG_DIR", str(tmp_path))
+    assert params_file("plant.yaml") == tmp_path / "plant.yaml"
+    assert params_file("controller.yaml") == repo / "config" / "controller.yaml"
+    assert params_file_candidates("x.yaml")[0] == tmp_path / "x.yaml"
+    with pytest.raises(ConfigFileError, match=r"^nothing\.yaml: expected a node parameter file .*got none$"):
+        params_file("nothing.yaml")

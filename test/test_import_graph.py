@@ -217,7 +217,8 @@ PYTHON_LIBS: dict[str, tuple[str, str | None]] = {
 # ROS 2 packages: exec_depend only (not pip-installable). Message packages may also be needed
 # without an import (type names, share/<pkg>/msg files), so package.xml may list more of them.
 ROS_PACKAGES = frozenset({"rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs",
-                          "builtin_interfaces", "rcl_interfaces", "launch", "launch_ros"})
+                          "builtin_interfaces", "rcl_interfaces", "launch", "launch_ros",
+                          "ament_index_python"})
 
 
 def _install_requires(package: str) -> set[str]:

@@ -21,6 +21,8 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The nodes' parameter files, shipped by exo_bringup (share/exo_bringup/config).
+NODE_PARAMS_FILES = ("controller", "gait_player", "plant", "recorder")
 
 
 def console_scripts(pkg_dir: Path) -> list[str]:
@@ -59,14 +61,31 @@ def main() -> int:
         pkg = pkg_dir.name
         prefix = install / pkg
         expected = [f"share/ament_index/resource_index/packages/{pkg}", f"share/{pkg}/package.xml"]
+        absent = []
         if pkg == "exo_bringup":
             expected.append("share/exo_bringup/launch/exo_bringup.launch.py")
-        if pkg == "exo_dynamics":
-            expected += ["share/exo_dynamics/config/controller.yaml", "share/exo_dynamics/config/subjects/M01.yaml",
-                         "share/exo_dynamics/config/foxglove/exo_run.json"]
+            expected += [f"share/exo_bringup/config/{n}.yaml" for n in NODE_PARAMS_FILES]
+            expected.append("share/exo_bringup/config/foxglove/exo_run.json")
+        if pkg == "exo_dynamics":  # the model's data only; the nodes' files are exo_bringup's
+            expected += ["share/exo_dynamics/config/exoskeleton.yaml", "share/exo_dynamics/config/actuators.yaml",
+                         "share/exo_dynamics/config/subjects/M01.yaml"]
+            absent += [f"share/exo_dynamics/config/{n}.yaml" for n in NODE_PARAMS_FILES]
         for rel in expected:
             if not (prefix / rel).is_file():
                 failures.append(f"{pkg}: missing {rel}")
+        for rel in absent:
+            if (prefix / rel).exists():
+                failures.append(f"{pkg}: {rel} installed, expected it only in exo_bringup")
+        if pkg == "exo_bringup" and build.returncode == 0:
+            found = subprocess.run(["bash", "-c", f'source "{install}/setup.bash" && "{sys.executable}" '
+                                    f'-c "from exo_bringup.params_files import params_file; '
+                                    f'print(params_file(\'controller.yaml\'))"'],
+                                   env=env, capture_output=True, text=True, timeout=120)
+            where = found.stdout.strip()
+            print(f"exo_bringup: params_file('controller.yaml') -> {where or found.stderr[-500:]}")
+            if where != str(prefix / "share/exo_bringup/config/controller.yaml"):
+                failures.append(f"exo_bringup: params_file('controller.yaml') gave {where!r}, expected "
+                                f"the installed share/exo_bringup/config/controller.yaml")
         scripts = console_scripts(pkg_dir)
         for exe in scripts:
             if not os.access(prefix / "lib" / pkg / exe, os.X_OK):

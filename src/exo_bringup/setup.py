@@ -3,6 +3,10 @@
 from setuptools import find_packages, setup
 
 PACKAGE = "exo_bringup"
+# The nodes' parameter files (the repository's config/, one per node) go to share/<pkg>/config,
+# where exo_bringup.params_files and the launch file find them through the ament index.
+PARAMS_FILES = [f"../../config/{name}.yaml" for name in ("controller", "gait_player", "plant",
+                                                          "recorder")]
 
 setup(
     name=PACKAGE,
@@ -12,6 +16,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", ["launch/exo_bringup.launch.py"]),
+        (f"share/{PACKAGE}/config", PARAMS_FILES),
+        (f"share/{PACKAGE}/config/foxglove", ["../../config/foxglove/exo_run.json"]),  # the run's layout
     ],
     install_requires=["setuptools", "exo_dynamics", "exo_ros_common", "exo_control", "exo_gait_player", "exo_sim", "exo_bag", "exo_analysis", "PyYAML"],
     zip_safe=False,

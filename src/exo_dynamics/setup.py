@@ -6,10 +6,13 @@ from setuptools import find_packages, setup
 
 PACKAGE = "exo_dynamics"
 HERE = Path(__file__).resolve().parent
-# The repository's config/ is shipped inside the package (exo_dynamics/config is a symlink to it)
-# and also installed under share/ for ROS launch files and `--params-file`.
-CONFIG = sorted(p.relative_to(HERE).as_posix() for p in (HERE / PACKAGE / "config").rglob("*")
-                if p.suffix in (".yaml", ".json"))  # presets, parameter files, the Foxglove layout
+# The model's data in the repository's config/ (the exoskeleton's masses, the subject presets, the
+# actuator presets the plant's drive model reads) is
+# shipped inside the package (exo_dynamics/config is a symlink to config/) and under share/. The
+# nodes' parameter files there are exo_bringup's (share/exo_bringup/config).
+MODEL_DATA = ("exoskeleton.yaml", "actuators.yaml", "subjects/*.yaml")
+CONFIG = sorted(p.relative_to(HERE).as_posix() for pattern in MODEL_DATA
+                for p in (HERE / PACKAGE / "config").glob(pattern))
 
 
 def share(files):

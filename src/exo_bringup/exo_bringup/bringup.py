@@ -1,7 +1,7 @@
 """``exo-bringup``: start the four nodes as separate processes, run, stop them in order, report.
 
 One run per requested controller: recorder, controller, gait player and plant simulator start
-as separate processes with the parameter files of ``config/`` (plus ``--params-file`` extras and
+as separate processes with the parameter files of ``config/`` (:mod:`exo_bringup.params_files`; plus ``--params-file`` extras and
 the command-line choices), on a ROS_DOMAIN_ID of their own with loopback-only discovery and a
 temporary log folder. Every option, parameter file and input file is checked first, against the
 nodes' own parameter tables (:mod:`exo_bringup.nodes`): a bad one is a one-line error naming the
@@ -47,11 +47,11 @@ import yaml
 
 from exo_control.desired import ReferenceMode
 from exo_control.laws import LAW_NAMES
-from exo_dynamics.config import config_path
 from exo_ros_common import stop
 from exo_ros_common.params import ParameterFileError, read_parameter_file
 
 from .nodes import BY_NAME, NODES, PLANT, RECORDER, STOP_ORDER, RunChoices, run_parameters
+from .params_files import params_file
 
 #: Plant exit codes (exo_sim.stepping).
 PLANT_DIVERGED = 3
@@ -113,7 +113,7 @@ def _param_files(args) -> dict[str, dict[str, dict]]:
     """Every parameter file to pass (config/ defaults, then ``--params-file`` extras), checked."""
     files: dict[str, dict[str, dict]] = {}
     problems = []
-    paths = [config_path(t.params_file) for t in NODES] + [Path(p) for p in args.params_file]
+    paths = [params_file(t.params_file) for t in NODES] + [Path(p) for p in args.params_file]
     for path in paths:
         try:
             sections = read_parameter_file(path)
@@ -309,7 +309,7 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
     plant = PLANT.node
     try:
         for table in NODES:
-            graph.start(table, [str(config_path(table.params_file)), *extra, str(run_params)])
+            graph.start(table, [str(params_file(table.params_file)), *extra, str(run_params)])
             if table is RECORDER:  # the recorder hears everything the others publish, from their start
                 _wait_recording(graph, args.timeout)
                 write_run_params()

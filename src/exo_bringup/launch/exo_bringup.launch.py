@@ -7,7 +7,8 @@ parameters as ``exo-bringup`` (``exo_bringup.nodes``: ``NODES``, ``RunChoices``,
 Arguments: one per field of ``RunChoices`` with its default (controller, mode, subject,
 controller_subject, trajectory, speed_m_s, cycles, seed, control_rate_hz, pelvis,
 reference_mode, initial_offset_deg as six comma-separated numbers, realtime_lead_s, bag_dir).
-Each node gets its ``config/<node>.yaml`` and then the run's parameters. The plant exits when the
+Each node gets its parameter file (``share/exo_bringup/config/<node>.yaml``, found by
+``exo_bringup.params_files``) and then the run's parameters. The plant exits when the
 run is done; the launch then shuts the graph down (OnProcessExit -> Shutdown), which finishes the
 bag. Set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of your own before launching.
 """
@@ -22,7 +23,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from exo_bringup.nodes import NODES, PLANT, RunChoices, run_parameters
-from exo_dynamics.config import config_path
+from exo_bringup.params_files import params_file
 
 
 def _value(text: str, kind: type):
@@ -41,7 +42,7 @@ def _nodes(context):
                             for name, kind in kinds.items()})
     params = run_parameters(choices)
     actions = {t.node: Node(package=t.package, executable=t.executable, name=t.node, output="screen",
-                            parameters=[str(config_path(t.params_file)), params[t.node]]) for t in NODES}
+                            parameters=[str(params_file(t.params_file)), params[t.node]]) for t in NODES}
     stop = RegisterEventHandler(OnProcessExit(target_action=actions[PLANT.node], on_exit=[
         EmitEvent(event=Shutdown(reason="plant finished"))]))
     return [actions[t.node] for t in NODES] + [stop]

@@ -7,11 +7,8 @@ from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, one_of, permutation_of, vector
 
 from .desired import ReferenceMode
+from .gains import TABLE2_KD, TABLE2_KP
 from .laws import LAW_NAMES
-
-#: The paper's Table 2 (as printed), joint order l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle.
-TABLE2_KP = [400.0, 300.0, 200.0, 400.0, 300.0, 200.0]
-TABLE2_KD = [40.0, 30.0, 20.0, 40.0, 30.0, 20.0]
 
 
 CONTROLLER = NodeParameters(

@@ -1,6 +1,8 @@
-"""Per-joint gains and torque limits, read from a ROS-style parameter file.
+"""Per-joint gains and torque limits: the paper's Table 2, or read from a ROS-style parameter file.
 
-The file layout is the controller node's (``config/controller.yaml``)::
+:meth:`Gains.default` is the paper's Table 2 (:data:`TABLE2_KP`, :data:`TABLE2_KD`, no limits),
+also the controller node's parameter defaults. A file has the controller node's layout
+(``config/controller.yaml``, shipped by exo_bringup)::
 
     exo_controller:
       ros__parameters:
@@ -20,12 +22,15 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from exo_dynamics.config import config_path
 from exo_dynamics.errors import ConfigFileError, ParameterError
 from exo_dynamics.joints import JOINT_NAMES
 
 #: Node name whose ``ros__parameters`` hold the gains.
 NODE = "exo_controller"
+#: The paper's Table 2 (as printed), N m/rad and N m s/rad, joint order l_hip, l_knee, l_ankle,
+#: r_hip, r_knee, r_ankle.
+TABLE2_KP = [400.0, 300.0, 200.0, 400.0, 300.0, 200.0]
+TABLE2_KD = [40.0, 30.0, 20.0, 40.0, 30.0, 20.0]
 
 
 def _vector(name: str, value: Any, where: str, *, positive: bool) -> np.ndarray:
@@ -79,8 +84,8 @@ class Gains:
 
     @classmethod
     def default(cls) -> "Gains":
-        """The paper's Table 2, from ``config/controller.yaml``."""
-        return cls.from_yaml(config_path("controller.yaml"))
+        """The paper's Table 2 (:data:`TABLE2_KP`, :data:`TABLE2_KD`), no torque limits."""
+        return cls(TABLE2_KP, TABLE2_KD, [0.0] * 6, source="the paper's Table 2")
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, Any], where: str = "parameters") -> "Gains":

@@ -221,7 +221,7 @@ def make_law(name: str, model, gains: Gains | None = None, *, gravity_sign: floa
     model : ExoModel or LegDynamics
         The controller's own model.
     gains : Gains, optional
-        Default: ``config/controller.yaml`` (the paper's Table 2).
+        Default: :meth:`Gains.default` (the paper's Table 2).
     gravity_sign : {+1, -1}
         Sign of PD+G's gravity term (ignored by the other laws); -1 is an audit of the paper's
         PD+G result, not a law to use.

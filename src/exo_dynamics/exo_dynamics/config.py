@@ -1,9 +1,11 @@
-"""Where the stack's configuration files are.
+"""Where the model's data files are (``exoskeleton.yaml``, ``subjects/<NAME>.yaml``).
 
 The repository's top-level ``config/`` folder is the one source of every preset and parameter
-file. It is shipped inside this package as ``exo_dynamics/config`` (a symbolic link in the source
-tree, copied into wheels and colcon installs), so an installed stack finds the same files as a
-checkout. ``EXO_CONFIG_DIR`` overrides the location (for a user's own configuration tree).
+file. The model's data is shipped inside this package as ``exo_dynamics/config`` (a symbolic link
+in the source tree; setup.py copies only the model's files into wheels and colcon installs), so
+an installed stack finds the same files as a checkout. The nodes' parameter files there are
+shipped by exo_bringup (:mod:`exo_bringup.params_files`). ``EXO_CONFIG_DIR`` overrides the
+location (for a user's own configuration tree).
 """
 
 from __future__ import annotations

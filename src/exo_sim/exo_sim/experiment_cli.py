@@ -147,7 +147,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--controller-subject", metavar="NAME|FILE",
                    help="build the controller's model from another subject (model mismatch)")
     p.add_argument("--no-exoskeleton", action="store_true", help="plant (and model) without the exo")
-    p.add_argument("--gains", metavar="FILE", help="ROS parameter file with kp/kd (default config/controller.yaml)")
+    p.add_argument("--gains", metavar="FILE", help="ROS parameter file with kp/kd (default: the paper's "
+                   "Table 2, the values of config/controller.yaml)")
     p.add_argument("--reference", type=_arg(_reference), default=ReferenceMode.EXACT,
                    metavar="exact|hermite|hold|fd",
                    help="the reference the controller sees (default exact; the metrics' error is "
