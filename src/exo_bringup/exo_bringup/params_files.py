@@ -5,13 +5,15 @@ The files live in the repository's top-level ``config/`` (``controller.yaml``,
 ``params_file`` gives). exo_bringup installs them as ``share/exo_bringup/config/`` (setup.py
 ``data_files``, as ros2_control_demos' bringup packages do), where a ROS install finds them
 through the ament index; in the editable venv of a checkout (where nothing is installed under
-``share``) they are read from the source tree. ``EXO_CONFIG_DIR`` overrides both (a user's own
+``share``) they are read from the source tree, and a plain (non-editable) pip install has them in
+``<sys.prefix>/share/exo_bringup/config``. ``EXO_CONFIG_DIR`` overrides both (a user's own
 configuration tree, as for the model's presets).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from exo_dynamics.errors import ConfigFileError
@@ -47,6 +49,7 @@ def params_file_candidates(name: str) -> list[Path]:
         out.append(share / "config" / name)
     if (_CHECKOUT / "src" / PACKAGE / "package.xml").is_file():
         out.append(_CHECKOUT / "config" / name)
+    out.append(Path(sys.prefix) / "share" / PACKAGE / "config" / name)  # a plain pip install
     return out
 
 
@@ -72,7 +75,7 @@ def params_file(name: str) -> Path:
     for path in candidates:
         if path.is_file():
             return path
-    searched = ", ".join(str(p) for p in candidates) or "no location (not installed, no checkout)"
+    searched = ", ".join(str(p) for p in candidates)
     raise ConfigFileError(f"{name}: expected a node parameter file in share/{PACKAGE}/config "
-                          f"(ament index), the checkout's config/ or $EXO_CONFIG_DIR; searched "
-                          f"{searched}, got none")
+                          f"(ament index or sys.prefix), the checkout's config/ or "
+                          f"$EXO_CONFIG_DIR; searched {searched}, got none")
