@@ -8,6 +8,9 @@ plant_simulator:
     max_plant_dt: 0.001     # s, largest RK4 sub-step within a control period
     seed: 0                 # initial offsets: trial 0 of the offline runner with this seed
     # initial_offset_deg: [5.0, -5.0, 0.0, 0.0, 0.0, 0.0]   # or explicit, clinical deg
+    torque_bandwidth_hz: 0.0  # Hz, actuator: first-order lag of the applied torque; 0 = none (the paper)
+    armature_kg_m2: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # kg m^2, motor reflected inertia N^2 J per joint
+                            # (l_hip..r_ankle); presets: config/actuators.yaml, exo-bringup --armature NAME
     pelvis: held            # held | prescribed (the reference's pelvis vertical motion)
     duration_s: 0.0         # s, length of the run; 0 = the gait player's cycles (its desired_stream event)
     reference_file: ""      # prescribed pelvis only: the player's reference file ("" = embedded model)

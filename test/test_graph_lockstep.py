@@ -251,3 +251,26 @@ def test_parity_with_offline_runner_delay_noise_saturation(tmp_path):
     assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-3   # the disturbances do act
     for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
         assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+
+
+def test_parity_with_offline_runner_actuator_bandwidth_and_armature(tmp_path):
+    """The actuator as plant parameters (issue #12): a 12 Hz torque bandwidth and the geared_24
+    armature in the graph's plant give the offline runner's metrics for the same actuator to
+    1e-6 deg, and exo-analyze reads the actuator back from the bag (the row's reading)."""
+    from exo_sim.disturbances import Disturbances, drive_armature
+
+    bag = _bringup(tmp_path, ["ct"], "--torque-bandwidth", "12", "--armature", "geared_24")["ct"]
+    rows, _, problems = analyze_bags([bag])
+    assert len(rows) == 1 and not _problems(problems[str(bag)]), problems
+    actuator = Disturbances(torque_bandwidth_hz=12.0, armature_kg_m2=drive_armature("geared_24"))
+    assert rows[0].reading.disturbances == actuator
+    assert rows[0].reading.reference_mode is ReferenceMode.HERMITE
+    spec = ExperimentSpec(
+        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
+        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
+        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, disturbances=actuator)
+    offline = run_experiment(spec).rows[0]
+    undisturbed = _offline(["ct"], ReferenceMode.HERMITE)["ct"]
+    assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-3   # the actuator does act
+    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
+        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k

@@ -87,6 +87,49 @@ def test_lockstep_applies_each_answer_to_its_state_and_matches_the_offline_loop(
         np.testing.assert_allclose(sink.states[k + 1][3], off.tau[0, k], rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("rate_hz", [1000.0, 500.0])
+def test_actuator_lag_and_armature_match_the_offline_loop(rate_hz):
+    """The plant's actuator (a 12 Hz torque bandwidth and the geared_24 armature) integrates as
+    the offline runner's: the same states to 1e-12 at 1 kHz and at 500 Hz (two RK4 sub-steps per
+    period); at 1 kHz (one sub-step) the state's effort is the offline applied torque too."""
+    from exo_dynamics.joints import clinical_rate_to_model
+    from exo_sim.disturbances import Disturbances, drive_armature
+
+    actuator = Disturbances(torque_bandwidth_hz=12.0, armature_kg_m2=drive_armature("geared_24"))
+    law = make_law("ct", MODEL)
+    plant = SteppedPlant(MODEL, REF, rate_hz, 1e-3, OFFSETS, actuator=actuator)
+    period_ns = int(round(1e9 / rate_hz))
+    end_k = int(0.3 * rate_hz)
+    sink = Sink()
+    st = Stepper(plant, SteppingSettings(mode=Mode.LOCKSTEP), sink, end_k, epoch_ns=0, epoch_s=0.0,
+                 flow_control=False)
+    now = 0.0
+    st.start(now)
+    while not st.finished:
+        stamp, q, qd, _, _ = sink.states[-1]
+        now += 1e-4
+        st.on_command(stamp, law(q, qd, *REF.evaluate(stamp * 1e-9)), now)
+    assert st.exit_code == EXIT_OK and len(sink.states) == end_k + 1
+    q0, qd0, _ = REF.evaluate(0.0)
+    off = simulate(MODEL.leg_dynamics(), law, REF.evaluate, (q0 + clinical_rate_to_model(OFFSETS))[None],
+                   qd0[None], end_k / rate_hz + 1e-9, SimSettings("sampled", rate_hz, output_dt=period_ns * 1e-9),
+                   disturbances=actuator)
+    plain = simulate(MODEL.leg_dynamics(), law, REF.evaluate, (q0 + clinical_rate_to_model(OFFSETS))[None],
+                     qd0[None], end_k / rate_hz + 1e-9, SimSettings("sampled", rate_hz, output_dt=period_ns * 1e-9))
+    assert np.abs(off.q[0, end_k] - plain.q[0, end_k]).max() > 1e-4   # the actuator does act
+    for k in (0, 1, 57, end_k - 1, end_k):
+        np.testing.assert_allclose(sink.states[k][1], off.q[0, k], rtol=0, atol=1e-12)
+        if rate_hz == 1000.0 and k < end_k:
+            np.testing.assert_allclose(sink.states[k + 1][3], off.tau[0, k], rtol=0, atol=1e-9)
+
+
+def test_plant_actuator_refuses_the_controllers_disturbances():
+    from exo_sim.disturbances import Disturbances
+
+    with pytest.raises(ParameterError, match="actuator: expected only a torque bandwidth"):
+        SteppedPlant(MODEL, REF, 1000.0, 1e-3, OFFSETS, actuator=Disturbances(delay_periods=1))
+
+
 def test_stale_duplicate_and_unstamped_commands():
     st, sink = make(end_k=10)
     st.start(0.0)

@@ -310,6 +310,35 @@ class _Labels:
     condition: str
 
 
+def _reading(s: dict, run: BagRun, problems: list):
+    """What the run's controller saw and which disturbances acted, from the bag's settings (the
+    offline runner's :class:`~exo_sim.experiment.Reading`, so exo-analyze prints it as exo-experiment
+    does); None for bags without those settings (earlier versions, the launch file)."""
+    from exo_control.desired import ReferenceMode
+    from exo_sim.disturbances import Disturbances
+    from exo_sim.experiment import Reading
+
+    mode, d = s.get("reference_mode"), s.get("disturbances")
+    if mode is None or not isinstance(d, dict):
+        return None
+    try:
+        reference = ReferenceMode(mode)
+        bandwidth = d.get("torque_bandwidth_hz")
+        dist = Disturbances(delay_periods=int(d.get("delay_periods") or 0),
+                            position_noise_sd_rad=float(d.get("position_noise_sd_rad") or 0.0),
+                            velocity_noise_sd_rad_s=float(d.get("velocity_noise_sd_rad_s") or 0.0),
+                            noise_seed=int(d.get("noise_seed") or 0),
+                            torque_bandwidth_hz=float(bandwidth) if bandwidth else math.inf,
+                            armature_kg_m2=tuple(d.get("armature_kg_m2") or (0.0,) * 6))
+        limit = tuple(float(x) for x in ((s.get("gains") or {}).get("torque_limit") or ()))
+    except (ExoError, TypeError, ValueError) as exc:
+        problems.append(f"settings: disturbances / reference_mode: {exc}; the rows carry no reading")
+        return None
+    rate = run.stream.rate_hz if run.stream is not None else 100.0
+    return Reading(reference_mode=reference, reference_rate_hz=rate if reference.sampled else None,
+                   disturbances=dist, torque_limit_nm=limit if any(limit) else None)
+
+
 def _labels(s: dict, run: BagRun) -> _Labels:
     controller = str(s.get("controller") or "unknown")
     subject = str(s.get("subject") or run.path.name)
@@ -527,6 +556,7 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
     events = _run_events(run, problems)
     cycles = _cycles(run, streams.t_grid, grid.step_ns, problems)
     T, diverged_at = cycles.period_s, events.diverged_at
+    reading = _reading(s, run, problems)
     rows, traces = [], {}
     err_all = model_rate_to_clinical_deg(streams.q_d - grid.q_at)
     empty = []
@@ -554,7 +584,7 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
             # as the offline runner: a diverged cycle has no metrics
             metrics=None if diverged else met.row(0),
             bag=str(run.path), cycle=c, samples=int(sel.size), coverage=coverage,
-            safe_torque_samples=n_safe, metrics_commanded=commanded))
+            safe_torque_samples=n_safe, metrics_commanded=commanded, reading=reading))
         if c == 0:
             traces[(lab.condition, law, lab.mode_label)] = {
                 "t": t_c, "q_deg": model_to_clinical_deg(grid.q_at[sel]),

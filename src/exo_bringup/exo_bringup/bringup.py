@@ -171,6 +171,7 @@ def validate(args) -> dict:
         except (ExoError, OSError, UnicodeDecodeError, ValueError) as exc:
             raise InputError(f"--trajectory {args.trajectory}: {str(exc).splitlines()[0]}") from None
     _writable_dir(args.bag_dir, "--bag-dir")
+    _armature(args)
     for option in ("timeout", "stop_timeout", "realtime_lead"):
         v = getattr(args, option)
         if not v > 0:
@@ -194,7 +195,19 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         initial_offset_deg=tuple(args.initial_offset_deg or ()), realtime_lead_s=float(args.realtime_lead),
         delay_periods=args.delay_periods, position_noise_sd_rad=args.position_noise_sd,
         velocity_noise_sd_rad_s=args.velocity_noise_sd, noise_seed=args.noise_seed,
-        torque_limit_nm=tuple(args.torque_limit or ()), bag_dir=str(bag_dir)))
+        torque_limit_nm=tuple(args.torque_limit or ()), torque_bandwidth_hz=args.torque_bandwidth,
+        armature_kg_m2=_armature(args), bag_dir=str(bag_dir)))
+
+
+def _armature(args) -> tuple[float, ...]:
+    """``--armature`` as 6 inertias, kg m^2 (zeros: none)."""
+    from exo_dynamics.errors import ExoError
+    from exo_sim.disturbances import armature_from_words
+
+    try:
+        return armature_from_words(args.armature)
+    except ExoError as exc:
+        raise InputError(str(exc)) from None
 
 
 def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
@@ -213,7 +226,9 @@ def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
             "cycles": args.cycles, "trajectory": args.trajectory or f"normative@{args.speed:g}",
             "speed_m_s": args.speed, "pelvis": args.pelvis, "reference_mode": args.reference_mode,
             "disturbances": {"delay_periods": args.delay_periods, "position_noise_sd_rad": args.position_noise_sd,
-                             "velocity_noise_sd_rad_s": args.velocity_noise_sd, "noise_seed": args.noise_seed},
+                             "velocity_noise_sd_rad_s": args.velocity_noise_sd, "noise_seed": args.noise_seed,
+                             "torque_bandwidth_hz": args.torque_bandwidth or None,
+                             "armature_kg_m2": list(_armature(args)) if args.armature else None},
             "gains": gains.to_dict(),
             "effort_convention": EFFORT_CONVENTION.value, "started": datetime.now().isoformat(timespec="seconds")}
 
@@ -410,6 +425,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (exo-experiment's)")
     p.add_argument("--torque-limit", nargs=6, type=float, metavar="NM",
                    help="per-joint torque saturation, N m (0 = none on that joint)")
+    p.add_argument("--torque-bandwidth", type=float, default=0.0, metavar="HZ",
+                   help="actuator torque bandwidth: first-order lag with this cutoff, Hz (the plant's "
+                        "torque_bandwidth_hz; default 0: none)")
+    p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2",
+                   help="motor reflected inertia added to the plant's joints: a drive preset of "
+                        "config/actuators.yaml (harmonic_100, geared_24, quasi_direct_7) or 6 values in "
+                        "kg m^2, joint order (default none)")
     p.add_argument("--reference-mode", choices=[m.value for m in ReferenceMode], default="hermite",
                    help="how the controller evaluates the 100 Hz desired stream at each state: hermite "
                         "(interpolated, default), fd (finite differences), exact (the analytic reference, "

@@ -35,8 +35,9 @@ class RunChoices:
     SI units; ``trajectory`` is a processed reference file (empty: the embedded normative model
     at ``speed_m_s``); ``controller_subject`` empty means the plant's ``subject``;
     ``initial_offset_deg`` empty means the seeded offsets; the disturbances (actuator delay,
-    sensor noise, saturation) are the controller's (:mod:`exo_control.sensing`), as the offline
-    runner's options of the same names.
+    sensor noise, saturation) are the controller's (:mod:`exo_control.sensing`), the actuator's
+    torque bandwidth (0: none) and armature (empty: none) the plant's, as the offline runner's
+    options of the same names.
     """
 
     controller: str = "ct"
@@ -57,6 +58,8 @@ class RunChoices:
     velocity_noise_sd_rad_s: float = 0.0
     noise_seed: int = 0
     torque_limit_nm: tuple = ()
+    torque_bandwidth_hz: float = 0.0
+    armature_kg_m2: tuple = ()
     bag_dir: str = ""
 
     @classmethod
@@ -90,6 +93,10 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
              "seed": int(c.seed), "pelvis": c.pelvis, **reference}
     if c.initial_offset_deg:
         plant["initial_offset_deg"] = [float(x) for x in c.initial_offset_deg]
+    if c.torque_bandwidth_hz:
+        plant["torque_bandwidth_hz"] = float(c.torque_bandwidth_hz)
+    if any(c.armature_kg_m2):
+        plant["armature_kg_m2"] = [float(x) for x in c.armature_kg_m2]
     ctrl = {"controller": c.controller, "subject": c.controller_subject or c.subject, "pelvis": c.pelvis,
             "reference_mode": c.reference_mode, **reference,
             "wait_command_subscribers": 2}  # the plant and the recorder

@@ -146,7 +146,7 @@ class Disturbances:
         if self.filtered:
             parts.append(f"torque bandwidth {self.torque_bandwidth_hz:g} Hz")
         if self.has_armature:
-            parts.append(f"armature {list(self.armature_kg_m2)} kg m^2")
+            parts.append(f"armature [{', '.join(f'{x:.4g}' for x in self.armature_kg_m2)}] kg m^2")
         return ", ".join(parts)
 
     def to_dict(self) -> dict:
@@ -229,12 +229,28 @@ def drive_presets() -> dict[str, tuple[float, ...]]:
     return out
 
 
-def drive_armature(name: str) -> tuple[float, ...]:
+def drive_armature(name: str, option: str = "armature") -> tuple[float, ...]:
     """The armature of a drive preset (``harmonic_100``, ``geared_24``, ``quasi_direct_7``):
     N^2 J per joint, kg m^2, joint order l_hip .. r_ankle (``config/actuators.yaml`` cites
     the sources and says what is assumed)."""
     presets = drive_presets()
     if name not in presets:
-        raise ParameterError(f"armature: expected a preset {sorted(presets)} or 6 inertias in kg m^2, "
+        raise ParameterError(f"{option}: expected a preset {sorted(presets)} or 6 inertias in kg m^2, "
                              f"got {name!r}")
     return presets[name]
+
+
+def armature_from_words(values, option: str = "--armature") -> tuple[float, ...]:
+    """An ``--armature`` option's words as 6 inertias, kg m^2 (joint order): none or empty (no
+    armature: zeros), one preset name of ``config/actuators.yaml``, or 6 numbers."""
+    if not values:
+        return (0.0,) * 6
+    if len(values) == 1:
+        return drive_armature(values[0], option)
+    try:
+        a = tuple(float(v) for v in values)
+    except ValueError:
+        a = ()
+    if len(a) != 6:
+        raise ParameterError(f"{option}: expected a preset name or 6 inertias in kg m^2, got {' '.join(values)!r}")
+    return a

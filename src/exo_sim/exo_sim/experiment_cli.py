@@ -49,7 +49,7 @@ from exo_dynamics import ExoModel, Subject
 from exo_dynamics.errors import ExoError, ParameterError
 
 from . import paper, protocol
-from .disturbances import Disturbances, drive_armature
+from .disturbances import Disturbances, armature_from_words
 from .mismatch import ModelMismatch
 from .experiment import Condition, ExperimentSpec, run_experiment, summarize
 from .protocol import MetricWindow
@@ -251,17 +251,7 @@ def build_spec(args) -> ExperimentSpec:
 
 def parse_armature(values) -> tuple[float, ...]:
     """``--armature``: None (none), one preset name, or 6 inertias in kg m^2."""
-    if not values:
-        return (0.0,) * 6
-    if len(values) == 1:
-        return drive_armature(values[0])
-    try:
-        a = tuple(float(v) for v in values)
-    except ValueError:
-        a = ()
-    if len(a) != 6:
-        raise ParameterError(f"--armature: expected a preset name or 6 inertias in kg m^2, got {' '.join(values)!r}")
-    return a
+    return armature_from_words(values)
 
 
 def check_output_dir(out: Path) -> Path:

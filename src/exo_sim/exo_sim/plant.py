@@ -6,6 +6,11 @@ most ``max_plant_dt`` advance the legs; the passive coordinates are held or pres
 initial state is q_a(0) = q_d(0) + offsets, qd_a(0) = qd_d(0); divergence is detected with the
 same thresholds. Time is kept in integer nanoseconds (t_k = k * period exactly), so stamps of a
 lock-step run are exact and align with the 100 Hz desired samples.
+
+The actuator (``actuator``, an :class:`exo_sim.disturbances.Disturbances` holding only its
+plant-side fields) is the offline runner's too: the motor armature on the legs' mass matrix, and a
+first-order torque lag advanced per RK4 sub-step with the same exact discretisation
+(:func:`exo_sim.disturbances.filter_weights`). Delay and sensor noise are the controller's.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from exo_dynamics.joints import COORDINATE_NAMES, TRUNK_UPRIGHT, clinical_rate_t
 
 from . import protocol
 from .protocol import EffortConvention
+from .disturbances import Disturbances, filter_weights
 from .simulate import SimSettings, out_of_bounds, rk4_step
 
 #: How the plant's JointState effort relates to its stamp (stored in bags by its value; exo-analyze
@@ -82,12 +88,26 @@ class SteppedPlant:
     initial : (q_d0, qd_d0), optional
         The desired state at t = 0 (rad, rad/s, (6,) each; the node: the stream's first sample);
         default ``reference.evaluate(0.0)``.
+    actuator : Disturbances, optional
+        The drive: ``torque_bandwidth_hz`` (first-order lag of the applied torque behind the
+        command, Hz) and ``armature_kg_m2`` (6,); its delay and noise must be zero (they are the
+        controller's). Default: the ideal actuator of the paper.
+
+    With a torque bandwidth the applied torque moves towards the held command within the period,
+    and a state's effort is the mean applied torque over the period that ended (the offline
+    runner records the mean over the period's first RK4 sub-step: the same number when the period
+    is one sub-step, as at 1 kHz with the default ``max_plant_dt``).
     """
 
     def __init__(self, model: ExoModel, reference, control_rate_hz: float = 1000.0,
-                 max_plant_dt: float = 1e-3, offsets_deg=np.zeros(6), pelvis: str = "held", initial=None):
+                 max_plant_dt: float = 1e-3, offsets_deg=np.zeros(6), pelvis: str = "held", initial=None,
+                 actuator: Disturbances | None = None):
         if pelvis not in ("held", "prescribed"):
             raise ParameterError(f"pelvis: expected 'held' or 'prescribed', got {pelvis!r}")
+        self.actuator = Disturbances() if actuator is None else actuator
+        if self.actuator.delay_periods or self.actuator.noisy:
+            raise ParameterError(f"actuator: expected only a torque bandwidth and an armature (delay and "
+                                 f"sensor noise are the controller's), got {self.actuator.label}")
         self.settings = SimSettings("sampled", control_rate_hz, max_plant_dt=max_plant_dt)
         self.h, self.sub, _ = self.settings.steps()
         period_ns = 1e9 / control_rate_hz
@@ -96,7 +116,9 @@ class SteppedPlant:
                                  f"nanoseconds, got {control_rate_hz}")
         self.period_ns = int(round(period_ns))
         self.model = model
-        self.dynamics = model.leg_dynamics()
+        self.dynamics = self.actuator.plant(model.leg_dynamics())
+        self.lag = filter_weights(self.actuator, self.h) if self.actuator.filtered else None
+        self.y = np.zeros(6)           # the actuator's applied torque (with a bandwidth), N m
         self.reference = reference
         self.pelvis = pelvis
         q0, qd0 = reference.evaluate(0.0)[:2] if initial is None else initial
@@ -135,18 +157,28 @@ class SteppedPlant:
         def accel(q, v, torque, p):
             return self.dynamics.forward_one(q, v, torque, p)
 
+        sub_tau = tau
+
         def tau_of(ts, q, v):
-            return tau, self.pelvis_acc(ts)
+            return sub_tau, self.pelvis_acc(ts)
 
         t0 = self.t
         q, v = self.qa, self.qda
+        applied = np.zeros(6)
         for i in range(self.sub):  # checked after every sub-step, as the offline runner does
+            if self.lag is not None:  # the sub-step's mean torque, then the lag's state at its end
+                f_e, f_m = self.lag
+                sub_tau = tau + (self.y - tau) * f_m
+                self.y = tau + (self.y - tau) * f_e
+                applied += sub_tau
             q, v = rk4_step(accel, t0 + i * self.h, q, v, self.h, tau_of)
             if out_of_bounds(self.reference.evaluate(t0 + (i + 1) * self.h)[0], q, v, self.settings):
                 self.diverged = True
                 self.diverged_at_s = t0 + (i + 1) * self.h
                 return False
             self.qa, self.qda = q, v
+        if self.lag is not None:
+            self.tau = applied / self.sub
         self.k += 1
         return True
 

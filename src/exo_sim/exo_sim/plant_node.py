@@ -51,6 +51,7 @@ from exo_ros_common.messages import NameMap, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 
+from .disturbances import Disturbances
 from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg
 from .plant_params import PLANT, parse_wait
 from .stepping import EXIT_ERROR, Mode, SafeTorque, Stepper, SteppingSettings
@@ -75,6 +76,8 @@ class PlantSimulator(Node):
         self.seed = p["seed"]
         self.pelvis = p["pelvis"]
         self.duration_s = p["duration_s"]
+        self.actuator = Disturbances(torque_bandwidth_hz=p["torque_bandwidth_hz"] or math.inf,
+                                     armature_kg_m2=tuple(p["armature_kg_m2"]))
         self.pelvis_reference = None
         if self.pelvis == "prescribed":
             from exo_gait_player.stream import played_reference
@@ -175,7 +178,7 @@ class PlantSimulator(Node):
         epoch, q0, qd0 = self.first_sample
         try:
             plant = SteppedPlant(self.model, StreamedDesired(self.buffer, self.pelvis_reference), self.rate,
-                                 self.max_dt, self.offsets, self.pelvis, initial=(q0, qd0))
+                                 self.max_dt, self.offsets, self.pelvis, initial=(q0, qd0), actuator=self.actuator)
         except ExoError as exc:
             self.get_logger().error(f"cannot start: {exc}")
             self.exit_code = EXIT_ERROR
@@ -207,7 +210,7 @@ class PlantSimulator(Node):
         from exo_gait_player.default import default_reference
 
         probe = SteppedPlant(self.model, self.pelvis_reference or default_reference(1.2), self.rate, self.max_dt,
-                             self.offsets, self.pelvis)
+                             self.offsets, self.pelvis, actuator=self.actuator)
         n, t0 = 0, time.perf_counter()
         while n < 20 or (time.perf_counter() - t0 < 0.1 and n < 500):
             probe.advance(np.zeros(6))
@@ -232,7 +235,9 @@ class PlantSimulator(Node):
                    pelvis=self.pelvis, end_s=self.end_k * self.plant.period_ns * 1e-9, epoch_ns=self.epoch_ns,
                    effort_convention=EFFORT_CONVENTION.value, flow_control=self.stepper.flow_control,
                    max_command_age_periods=self.settings.max_command_age,
-                   safe_torque=self.settings.safe_torque.value)
+                   safe_torque=self.settings.safe_torque.value,
+                   torque_bandwidth_hz=self.actuator.torque_bandwidth_hz if self.actuator.filtered else None,
+                   armature_kg_m2=list(self.actuator.armature_kg_m2))
         if extra:
             self.event("calibration", 0.0, **extra)
             if not extra["sustainable"]:

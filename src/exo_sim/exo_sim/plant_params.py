@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.params import (NodeParameters, ParamSpec, integer, number, one_of,
-                                   parse_topic_counts, topic_counts)
+                                   parse_topic_counts, topic_counts, vector)
 
 parse_wait = parse_topic_counts  # (the plant node parses its wait_for_topics with it)
 DEFAULT_WAIT = ["/clock=2", "/joint_states=2", "/exo_controller/commands=2",
@@ -34,6 +34,11 @@ PLANT = NodeParameters(
                   "+/-5 deg drawn with `seed` (trial 0 of the offline runner)", _offsets_check,
                   dynamic_typing=True),
         ParamSpec("seed", 0, "seed of the initial offsets", integer(lo=0)),
+        ParamSpec("torque_bandwidth_hz", 0.0, "actuator: cutoff of the first-order lag of the applied torque "
+                  "behind the command, Hz; 0 = none (the paper's ideal actuator)", number(lo=0.0, unit="Hz")),
+        ParamSpec("armature_kg_m2", [0.0] * 6, "actuator: motor reflected inertia N^2 J added to each joint "
+                  "(order l_hip..r_ankle), kg m^2; presets in config/actuators.yaml (exo-bringup --armature NAME)",
+                  vector(6, lo=0.0, unit="kg m^2", names=JOINT_NAMES)),
         ParamSpec("pelvis", "held", "held | prescribed (the reference's pelvis vertical motion)",
                   one_of("held", "prescribed")),
         ParamSpec("duration_s", 0.0, "length of the run, s; 0 = the gait player's cycles (its desired_stream "
