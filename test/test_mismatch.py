@@ -28,7 +28,7 @@ def test_mismatch_zero_is_the_exact_model_bitwise(cond):
         assert a.metrics == b.metrics and a.diverged == b.diverged
     for key, tr in exact.traces.items():
         for k in ("q_deg", "tau", "tau_ff", "tau_fb"):
-            assert np.array_equal(tr[k], zero.traces[key][k], equal_nan=True), (key, k)
+            assert np.array_equal(getattr(tr, k), getattr(zero.traces[key], k), equal_nan=True), (key, k)
     # the rebuilt model has the same parameters
     m = cond[0].plant
     assert ModelMismatch().controller_model(m).subject.masses == m.subject.masses

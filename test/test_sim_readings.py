@@ -187,7 +187,7 @@ def test_readings_are_recorded_and_the_error_is_against_the_exact_reference(setu
     assert (r["reference_mode"], r["reference_rate_hz"], r["metrics_from"]) == (mode.value, 100.0, "0 s")
     tr = res.traces[("M01", "ct", "sampled@1000Hz")]
     exact = RowReferences([ref], [1])
-    np.testing.assert_array_equal(tr["q_d_deg"], model_to_clinical_deg(np.stack([exact(t)[0][0] for t in tr["t"]])))
+    np.testing.assert_array_equal(tr.q_d_deg, model_to_clinical_deg(np.stack([exact(t)[0][0] for t in tr.t])))
     if mode is ReferenceMode.HERMITE:  # 100 Hz Hermite: at the exact reference's level
         assert res.rows[0].metrics.rmse_deg < 0.2
     else:  # held or differenced samples lag the exact reference: an error the metrics see

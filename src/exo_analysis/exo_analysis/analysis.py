@@ -35,7 +35,7 @@ import numpy as np
 from exo_dynamics.errors import ExoError
 from exo_dynamics.joints import JOINT_NAMES, model_rate_to_clinical_deg, model_to_clinical_deg
 
-from exo_sim.experiment import TrialRow
+from exo_sim.experiment import Trace, TraceKey, TrialRow
 from exo_sim.metrics import trial_metrics
 from exo_sim.protocol import EffortConvention
 
@@ -537,8 +537,8 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
         ``cycle``, ``samples``, ``coverage``, ``safe_torque_samples``. A cycle during which the run
         diverged has its metrics set to None, as the offline runner does.
     traces : dict
-        (condition, controller, mode) -> dict(t, q_deg, q_d_deg, tau, error_deg, diverged) of
-        the first cycle (for the figures; the offline runner's trace form).
+        TraceKey(condition, controller, mode) -> the :class:`~exo_sim.experiment.Trace` of the
+        first cycle (for the figures; the offline runner's type).
     """
     s = _run_settings(run)
     problems = run.problems
@@ -586,10 +586,10 @@ def analyze_run(run: BagRun, *, effort_lag_s: float | None = None, max_gap_s: fl
             bag=str(run.path), cycle=c, samples=int(sel.size), coverage=coverage,
             safe_torque_samples=n_safe, metrics_commanded=commanded, reading=reading))
         if c == 0:
-            traces[(lab.condition, law, lab.mode_label)] = {
-                "t": t_c, "q_deg": model_to_clinical_deg(grid.q_at[sel]),
-                "q_d_deg": model_to_clinical_deg(streams.q_d[sel]), "tau": grid.tau_at[sel],
-                "error_deg": err_all[sel], "diverged": bool(diverged)}
+            traces[TraceKey(lab.condition, law, lab.mode_label)] = Trace(
+                t=t_c, q_deg=model_to_clinical_deg(grid.q_at[sel]),
+                q_d_deg=model_to_clinical_deg(streams.q_d[sel]), tau=grid.tau_at[sel],
+                error_deg=err_all[sel], diverged=bool(diverged))
     if empty:
         problems.append(f"{len(empty)} cycle(s) without samples: {empty[:5]}{' ...' if len(empty) > 5 else ''}")
     return rows, traces

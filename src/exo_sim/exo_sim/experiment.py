@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -306,14 +306,59 @@ class TrialRow(ColumnAccess):
         return out
 
 
+class TraceKey(NamedTuple):
+    """Which cell a :class:`Trace` is of (equal to the plain tuple (condition, controller, mode))."""
+
+    condition: str
+    controller: str
+    mode: str
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """The trajectories of one cell's first trial (offline) or first gait cycle (a bag), for the
+    figures. K samples; joint order l_hip .. r_ankle.
+
+    Attributes
+    ----------
+    t : ndarray (K,)
+        Time from the trial's (cycle's) start, s.
+    q_deg, q_d_deg : ndarray (K, 6)
+        Measured and desired joint angles, clinical degrees.
+    tau : ndarray (K, 6)
+        Applied joint torque, N m.
+    diverged : bool
+        The trial (cycle) diverged (the arrays end there or hold what was measured).
+    error_deg : ndarray (K, 6) or None
+        Tracking error q_d - q, clinical degrees, where it is not ``q_d_deg - q_deg`` of the
+        arrays above (a bag: the error on the desired grid); None: that difference.
+    tau_ff, tau_fb : ndarray (K, 6) or None
+        Feed-forward and feedback parts of the torque, N m (offline only).
+    """
+
+    t: np.ndarray
+    q_deg: np.ndarray
+    q_d_deg: np.ndarray
+    tau: np.ndarray
+    diverged: bool
+    error_deg: np.ndarray | None = None
+    tau_ff: np.ndarray | None = None
+    tau_fb: np.ndarray | None = None
+
+    @property
+    def error(self) -> np.ndarray:
+        """q_d - q, clinical degrees (K, 6)."""
+        return self.error_deg if self.error_deg is not None else self.q_d_deg - self.q_deg
+
+
 @dataclass
 class ExperimentResult:
     """One row per trial and metric window, plus the trajectories of trial 0 of every cell."""
 
     spec: ExperimentSpec
     rows: list[TrialRow]
-    #: (condition label, law, mode label) -> dict(t, q_deg, q_d_deg, tau, tau_ff, tau_fb) of trial 0
-    traces: dict = field(default_factory=dict)
+    #: TraceKey(condition label, law, mode label) -> the Trace of trial 0
+    traces: dict[TraceKey, Trace] = field(default_factory=dict)
     wall_time_s: float = 0.0
     simulated_s: float = 0.0
 
@@ -389,11 +434,10 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
                         diverged=bool(died[i]),
                         diverged_at_s=float(res.diverged_at_s[ci * n + i]) if died[i] else None,
                         metrics=None if died[i] else met.row(i), reading=reading))
-            traces[(cond.label, law_name, mode.label)] = {
-                "t": res.t[:k], "q_deg": model_to_clinical_deg(res.q[ci * n, :k]),
-                "q_d_deg": model_to_clinical_deg(res.q_d[ci * n, :k]), "tau": res.tau[ci * n, :k],
-                "tau_ff": res.tau_ff[ci * n, :k], "tau_fb": res.tau_fb[ci * n, :k],
-                "diverged": bool(died[0])}
+            traces[TraceKey(cond.label, law_name, mode.label)] = Trace(
+                t=res.t[:k], q_deg=model_to_clinical_deg(res.q[ci * n, :k]),
+                q_d_deg=model_to_clinical_deg(res.q_d[ci * n, :k]), tau=res.tau[ci * n, :k],
+                tau_ff=res.tau_ff[ci * n, :k], tau_fb=res.tau_fb[ci * n, :k], diverged=bool(died[0]))
     rows = paired_improvements(rows)
     return ExperimentResult(spec=spec, rows=rows, traces=traces,
                             wall_time_s=time.perf_counter() - t_start, simulated_s=simulated)

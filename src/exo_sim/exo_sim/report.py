@@ -217,14 +217,14 @@ def _per_joint_figure(traces: dict, condition: str, mode: str, path: Path, serie
         tr = traces.get((condition, law, mode))
         if tr is None:
             continue
-        step = tr["t"][1] - tr["t"][0] if len(tr["t"]) > 1 else 1.0
-        pct = tr["t"] / (tr["t"][-1] + step) * 100
+        step = tr.t[1] - tr.t[0] if len(tr.t) > 1 else 1.0
+        pct = tr.t / (tr.t[-1] + step) * 100
         values = series(tr)
         for j, ax in enumerate(axes.flat):
             if not drawn:
-                ax.plot(pct, tr["q_d_deg"][:, j], "k-", lw=2, label="desired")
+                ax.plot(pct, tr.q_d_deg[:, j], "k-", lw=2, label="desired")
             ax.plot(pct, values[:, j], "--" if desired else "-", color=COLOURS[law], lw=1.3,
-                    label=DISPLAY_NAMES[law] + (" (diverged)" if tr["diverged"] else ""))
+                    label=DISPLAY_NAMES[law] + (" (diverged)" if tr.diverged else ""))
         drawn = True
     for j, ax in enumerate(axes.flat):
         ax.set_title(JOINT_LABELS[j])
@@ -242,14 +242,14 @@ def _per_joint_figure(traces: dict, condition: str, mode: str, path: Path, serie
 
 def figure_tracking(traces: dict, condition: str, mode: str, path: Path) -> Path:
     """Fig. 6 shape: desired vs actual per joint for the three laws (trial 0), clinical degrees."""
-    return _per_joint_figure(traces, condition, mode, path, lambda tr: tr["q_deg"], "angle (deg)",
+    return _per_joint_figure(traces, condition, mode, path, lambda tr: tr.q_deg, "angle (deg)",
                              f"Joint tracking, {condition}, {mode} (trial 0)", desired=True)
 
 
 def figure_error_cycle(traces: dict, condition: str, mode: str, path: Path) -> Path:
     """Tracking error over the gait cycle per joint, the three laws (clinical degrees)."""
     return _per_joint_figure(traces, condition, mode, path,
-                             lambda tr: tr.get("error_deg", tr["q_d_deg"] - tr["q_deg"]),
+                             lambda tr: tr.error,
                              "error q_d - q (deg)",
                              f"Tracking error over the gait cycle, {condition}, {mode}", desired=False)
 
