@@ -48,6 +48,7 @@ import yaml
 from exo_control.desired import ReferenceMode
 from exo_control.laws import LAW_NAMES
 from exo_ros_common import stop
+from exo_sim.disturbances import ARMATURE_HELP
 from exo_ros_common.params import ParameterFileError, read_parameter_file
 
 from .nodes import BY_NAME, NODES, PLANT, RECORDER, STOP_ORDER, RunChoices, run_parameters
@@ -428,10 +429,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--torque-bandwidth", type=float, default=0.0, metavar="HZ",
                    help="actuator torque bandwidth: first-order lag with this cutoff, Hz (the plant's "
                         "torque_bandwidth_hz; default 0: none)")
-    p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2",
-                   help="motor reflected inertia added to the plant's joints: a drive preset of "
-                        "config/actuators.yaml (harmonic_100, geared_24, quasi_direct_7) or 6 values in "
-                        "kg m^2, joint order (default none)")
+    p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2", help=ARMATURE_HELP)
     p.add_argument("--reference-mode", choices=[m.value for m in ReferenceMode], default="hermite",
                    help="how the controller evaluates the 100 Hz desired stream at each state: hermite "
                         "(interpolated, default), fd (finite differences), exact (the analytic reference, "

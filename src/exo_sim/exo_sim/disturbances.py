@@ -240,6 +240,11 @@ def drive_armature(name: str, option: str = "armature") -> tuple[float, ...]:
     return presets[name]
 
 
+#: The ``--armature`` option's help, the same in exo-experiment and exo-bringup.
+ARMATURE_HELP = ("motor reflected inertia added to the plant's joints: a drive preset of config/actuators.yaml "
+                 "(harmonic_100, geared_24, quasi_direct_7) or 6 values in kg m^2, joint order (default none)")
+
+
 def armature_from_words(values, option: str = "--armature") -> tuple[float, ...]:
     """An ``--armature`` option's words as 6 inertias, kg m^2 (joint order): none or empty (no
     armature: zeros), one preset name of ``config/actuators.yaml``, or 6 numbers."""

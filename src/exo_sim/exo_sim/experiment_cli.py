@@ -49,7 +49,7 @@ from exo_dynamics import ExoModel, Subject
 from exo_dynamics.errors import ExoError, ParameterError
 
 from . import paper, protocol
-from .disturbances import Disturbances, armature_from_words
+from .disturbances import ARMATURE_HELP, Disturbances, armature_from_words
 from .mismatch import ModelMismatch
 from .experiment import Condition, ExperimentSpec, run_experiment, summarize
 from .protocol import MetricWindow
@@ -172,10 +172,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--torque-bandwidth", type=float, default=math.inf, metavar="HZ",
                    help="actuator torque bandwidth: first-order lag with this cutoff, Hz (default: "
                         "none; sampled mode only; exo_sim.disturbances)")
-    p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2",
-                   help="motor reflected inertia added to the plant's joints: a drive preset of "
-                        "config/actuators.yaml (harmonic_100, geared_24, quasi_direct_7) or 6 values "
-                        "in kg m^2, joint order (default none)")
+    p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2", help=ARMATURE_HELP)
     p.add_argument("--engine", choices=("compiled", "numpy"), default="compiled",
                    help="compiled (numba, default) or numpy (the reference path; same numbers to 1e-9)")
     p.add_argument("--threads", type=int, metavar="N",
