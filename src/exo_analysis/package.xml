@@ -9,6 +9,7 @@
 
   <exec_depend>exo_dynamics</exec_depend>
   <exec_depend>exo_gait_player</exec_depend>
+  <exec_depend>exo_control</exec_depend>
   <exec_depend>exo_sim</exec_depend>
   <exec_depend>exo_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
