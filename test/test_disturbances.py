@@ -171,7 +171,8 @@ def test_cli_options_reach_every_row(tmp_path, capsys):
     assert data["settings"]["disturbances"] == {"delay_periods": 1, "position_noise_sd_rad": 0.001,
                                                 "velocity_noise_sd_rad_s": 0.01, "noise_seed": 4,
                                                 "torque_bandwidth_hz": None,
-                                                **{f"armature_{j}_kg_m2": 0.0 for j in JOINT_NAMES}}
+                                                **{f"armature_{j}_kg_m2": 0.0 for j in JOINT_NAMES},
+                                                "velocity_estimate": False, "velocity_estimate_cutoff_hz": None}
     assert data["settings"]["gains"]["torque_limit"] == [60.0, 40.0, 20.0, 60.0, 40.0, 20.0]
     rows = json.loads((out / "results.json").read_text())
     assert len(rows) == 4

@@ -11,6 +11,17 @@ Sensor noise
     row seed: (condition index, trial)); update u takes the next ``standard_normal((2, 6))``:
     row 0 the angles', row 1 the rates' (so drawing all updates at once as
     ``standard_normal((U, 2, 6))`` gives the same numbers).
+Velocity estimate (``velocity_estimate``, cutoff f_c in Hz; :class:`VelocityEstimate`)
+    Instead of the (noisy) measured rate the law sees a rate estimated from the measured
+    (noisy) angles y_u of the control updates u, period T: the backward difference over one
+    period r_u = (y_u - y_{u-1}) / T, then a first-order low-pass T_f dv/dt = r - v with
+    T_f = 1 / (2 pi f_c), discretised exactly for r held over the period (zero-order hold):
+    v_u = v_{u-1} + a (r_u - v_{u-1}), a = 1 - exp(-2 pi f_c T). ``f_c = inf``: no low-pass,
+    v_u = r_u (the plain finite difference, exactly). At u = 0 (no earlier angle) the estimate
+    is the true rate of that update (the filter primed with the known initial rate; the protocol's
+    qd(0) = qd_d(0)). The difference alone lags the true rate by T / 2; with the low-pass the
+    estimate lags as a first-order lag, atan(w / (2 pi f_c)) / w at frequency w (about
+    1 / (2 pi f_c) well below the cutoff; tested).
 Actuator delay of N control periods
     The command computed at update u is applied over period u + N; before the first command
     arrives (u < N) the actuator outputs zero torque.
@@ -63,11 +74,19 @@ class SensorNoise:
     row_seed : sequence of int
         (condition index, trial) as the offline runner numbers them (default trial 0 of
         condition 0).
+    estimate : VelocityEstimate, optional
+        The rate the law sees estimated from the (noisy) angles instead of the measured rate
+        (then ``velocity_sd`` must be 0); None: the measured rate.
     """
 
-    def __init__(self, position_sd: float = 0.0, velocity_sd: float = 0.0, seed: int = 0, row_seed=(0, 0)):
+    def __init__(self, position_sd: float = 0.0, velocity_sd: float = 0.0, seed: int = 0, row_seed=(0, 0),
+                 estimate: "VelocityEstimate | None" = None):
         self.position_sd = _sd(position_sd, "position_noise_sd_rad")
         self.velocity_sd = _sd(velocity_sd, "velocity_noise_sd_rad_s")
+        if estimate is not None and self.velocity_sd > 0:
+            raise ParameterError(f"velocity_noise_sd_rad_s: expected 0 with a velocity estimate (the law sees "
+                                 f"the rate estimated from the angles), got {velocity_sd!r}")
+        self.estimate = estimate
         self.rng = noise_generator(seed, row_seed)
         self.updates = 0
 
@@ -76,12 +95,61 @@ class SensorNoise:
         return self.position_sd > 0 or self.velocity_sd > 0
 
     def measure(self, q, qd):
-        """(q + noise, qd + noise) for the next control update (the inputs unchanged if inactive)."""
-        if not self.active:
-            return q, qd
-        pos, vel = noise_block(self.rng, 1, self.position_sd, self.velocity_sd)
-        self.updates += 1
-        return q + pos[0], qd + vel[0]
+        """(q + noise, qd + noise) for the next control update (the inputs unchanged if inactive);
+        with an estimate, the rate is the estimate from the noisy angles."""
+        if self.active:
+            pos, vel = noise_block(self.rng, 1, self.position_sd, self.velocity_sd)
+            self.updates += 1
+            q, qd = q + pos[0], qd + vel[0]
+        if self.estimate is not None:
+            qd = self.estimate.update(q, qd)
+        return q, qd
+
+
+def _cutoff(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
+        raise ParameterError(f"{name}: expected a cutoff > 0 Hz (inf: no low-pass), got {value!r}")
+    return float(value)
+
+
+class VelocityEstimate:
+    """The rate the law sees, estimated from the measured angles (module docstring): backward
+    difference over one control period and a first-order low-pass.
+
+    One object per trial; the arrays may be (6,) (one state, the controller node) or (N, 6)
+    (rows, the offline runner): the same arithmetic in both.
+
+    Parameters
+    ----------
+    cutoff_hz : float
+        Low-pass cutoff f_c, Hz, > 0; ``math.inf``: none (the plain finite difference).
+    period_s : float
+        Control period T, s, > 0.
+    """
+
+    def __init__(self, cutoff_hz: float, period_s: float):
+        self.cutoff_hz = _cutoff(cutoff_hz, "velocity_estimate_cutoff_hz")
+        if isinstance(period_s, bool) or not isinstance(period_s, (int, float)) or not math.isfinite(period_s) \
+                or period_s <= 0:
+            raise ParameterError(f"period_s: expected a finite control period > 0 s, got {period_s!r}")
+        self.period_s = float(period_s)
+        self.plain = not math.isfinite(self.cutoff_hz)
+        #: a of v_u = v_{u-1} + a (r_u - v_{u-1}); 1 without a low-pass
+        self.alpha = 1.0 if self.plain else -math.expm1(-2.0 * math.pi * self.cutoff_hz * self.period_s)
+        self._q = None
+        self._v = None
+
+    def update(self, q, qd_true) -> np.ndarray:
+        """The estimate at this control update from the measured angles ``q`` (rad); ``qd_true``
+        (rad/s) is used at the first update only. Returns the rate the law sees, rad/s."""
+        q = np.array(q, dtype=float)
+        if self._q is None:
+            v = np.array(qd_true, dtype=float)
+        else:
+            r = (q - self._q) / self.period_s
+            v = r if self.plain else self._v + self.alpha * (r - self._v)
+        self._q, self._v = q, v
+        return v
 
 
 class CommandDelay:

@@ -213,13 +213,25 @@ def _out_of_bounds(q_d, q, v, err_max, rate_max):
 @nb.njit(**_JIT)
 def _update(u, r, k, record, delay, per_out, filtered, noisy, pos_noise, vel_noise, q, v, qs, vs,
             code, sign, C, kp, kd, lim, ref_u, pelvis, pel_u, buf_tau, buf_ff, buf_fb, held, held_ff,
-            y, y_ff, filt_m, out_tau, out_ff, out_fb, tmp, tmp2):
+            y, y_ff, filt_m, out_tau, out_ff, out_fb, tmp, tmp2, estimate, est_plain, est_alpha,
+            est_period, q_prev, v_est):
     """Control update u (sampled mode): the command from the sensed state goes into the delay
     line; ``held``, ``held_ff`` become the command applied over period u (zero before the first
-    arrives); with ``record`` the sample k gets the torque applied from it on."""
+    arrives); with ``record`` the sample k gets the torque applied from it on. With ``estimate``
+    the law sees the rate estimated from the sensed angles (exo_control.sensing.VelocityEstimate:
+    ``q_prev``, ``v_est`` its state)."""
     for j in range(6):
         qs[j] = q[j] + pos_noise[u, r, j] if noisy else q[j]
         vs[j] = v[j] + vel_noise[u, r, j] if noisy else v[j]
+    if estimate:
+        for j in range(6):
+            if u > 0:
+                rate = (qs[j] - q_prev[j]) / est_period
+                v_est[j] = rate if est_plain else v_est[j] + est_alpha * (rate - v_est[j])
+            else:
+                v_est[j] = vs[j]
+            q_prev[j] = qs[j]
+            vs[j] = v_est[j]
     slots = delay + 1
     slot = u % slots
     parts = filtered or (u + delay) % per_out == 0
@@ -253,6 +265,7 @@ def run_rows(continuous, h, sub, per_out, k_samples, err_max, rate_max,
              qa0, qda0, plant, arm, ctrl, code, sign, kp, kd, lim,
              exact_q, exact_out, ref_row, ctrl_tab, ctrl_row, pelvis, pel_tab, pel_row,
              delay, pos_noise, vel_noise, noisy, filt_e, filt_m, filtered,
+             estimate, est_plain, est_alpha, est_period,
              out_q, out_qd, out_tau, out_ff, out_fb, out_qdes, out_qddes, diverged_at):
     """Integrate every row (see :func:`exo_sim.fast.simulate_compiled` for the meaning).
 
@@ -260,7 +273,8 @@ def run_rows(continuous, h, sub, per_out, k_samples, err_max, rate_max,
     exact q_d, qd_d at the samples; ``ctrl_tab`` (U, Rc, 18) the controller's q_d, qd_d, qdd_d at
     each control update (sampled) or at the half steps t = i h / 2 (continuous); ``pel_tab``
     (2 S + 1, Rp, 2) the pelvis acceleration at the half steps. ``*_row`` (N,) pick each row's
-    column. ``pos_noise``, ``vel_noise`` (U, N, 6) (unused unless ``noisy``).
+    column. ``pos_noise``, ``vel_noise`` (U, N, 6) (unused unless ``noisy``). ``estimate``: the
+    velocity estimate (``est_alpha`` its low-pass weight, ``est_plain`` none, ``est_period`` T, s).
     """
     n = qa0.shape[0]
     for r in nb.prange(n):
@@ -289,6 +303,8 @@ def run_rows(continuous, h, sub, per_out, k_samples, err_max, rate_max,
         stage_tau = np.zeros((4, 6))
         y = np.zeros(6)        # filter states (actual torque, its feed-forward part)
         y_ff = np.zeros(6)
+        q_prev = np.zeros(6)   # the velocity estimate's state (last sensed angles, estimate)
+        v_est = np.zeros(6)
         slots = delay + 1
         buf_tau = np.zeros((slots, 6))
         buf_ff = np.zeros((slots, 6))
@@ -320,7 +336,8 @@ def run_rows(continuous, h, sub, per_out, k_samples, err_max, rate_max,
                 _update(u, r, k, True, delay, per_out, filtered, noisy, pos_noise, vel_noise, q, v,
                         qs, vs, code, sign, C, kp, kd, lim, ctrl_tab[u, ct], pelvis, pel_tab[pi, pr],
                         buf_tau, buf_ff, buf_fb, held, held_ff, y, y_ff, filt_m,
-                        out_tau, out_ff, out_fb, tmp, tmp2)
+                        out_tau, out_ff, out_fb, tmp, tmp2, estimate, est_plain, est_alpha, est_period,
+                        q_prev, v_est)
                 u += 1
             if k == k_samples - 1:
                 break
@@ -330,7 +347,8 @@ def run_rows(continuous, h, sub, per_out, k_samples, err_max, rate_max,
                     _update(u, r, k, False, delay, per_out, filtered, noisy, pos_noise, vel_noise, q, v,
                             qs, vs, code, sign, C, kp, kd, lim, ctrl_tab[u, ct], pelvis,
                             pel_tab[pi, pr], buf_tau, buf_ff, buf_fb, held, held_ff, y, y_ff,
-                            filt_m, out_tau, out_ff, out_fb, tmp, tmp2)
+                            filt_m, out_tau, out_ff, out_fb, tmp, tmp2, estimate, est_plain, est_alpha,
+                            est_period, q_prev, v_est)
                     u += 1
                 for s in range(sub):
                     t_half = 2 * step

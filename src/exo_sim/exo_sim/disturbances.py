@@ -1,4 +1,5 @@
-"""Disturbances of the offline sampled loop: actuator delay and sensor noise (issue #12).
+"""Disturbances of the offline sampled loop: actuator delay, sensor noise, velocity estimate,
+actuator bandwidth and armature (issue #12).
 
 A :class:`Disturbances` value is a typed, validated setting recorded in every result row
 (through :class:`exo_sim.experiment.Reading`). All of it acts in ``sampled`` mode only
@@ -19,6 +20,13 @@ Sensor noise
     row seed is (condition index, trial)), so a trial's noise does not depend on how many rows
     are integrated with it; update u takes the generator's next (2, 6) normals
     (:mod:`exo_control.sensing`, which the controller node uses one update at a time).
+Velocity estimate ``velocity_estimate`` (cutoff ``velocity_estimate_cutoff_hz`` = f_c)
+    The law sees, instead of the true joint rate, a rate estimated from the measured (noisy)
+    angles: the backward difference over one control period T, then a first-order low-pass
+    discretised exactly for the difference held over the period, v_u = v_{u-1} + a (r_u - v_{u-1}),
+    a = 1 - exp(-2 pi f_c T); ``inf`` (default) = the plain difference; at update 0 the estimate
+    is the true initial rate (:class:`exo_control.sensing.VelocityEstimate`, which the controller
+    node uses too). The velocity noise must then be zero (the law sees no measured rate).
 Torque saturation
     Per-joint limits live in :class:`exo_control.gains.Gains` (``torque_limit``, the law clips
     its total); they are recorded beside these settings (``torque_limit_<joint>_nm``).
@@ -52,7 +60,8 @@ from exo_dynamics.joints import JOINT_NAMES
 
 @dataclass(frozen=True)
 class Disturbances:
-    """Actuator delay and sensor noise of the sampled loop (all zero: the undisturbed loop).
+    """Actuator delay, sensor noise, velocity estimate, actuator bandwidth and armature of the
+    sampled loop (all zero / off: the undisturbed loop).
 
     Attributes
     ----------
@@ -69,6 +78,12 @@ class Disturbances:
     armature_kg_m2 : tuple of 6 float
         Reflected motor inertia added to the plant's M_aa diagonal per joint (joint order
         l_hip .. r_ankle), kg m^2, >= 0; zeros (default): none.
+    velocity_estimate : bool
+        True: the law sees the rate estimated from the measured angles (finite difference over one
+        control period + first-order low-pass) instead of the measured rate.
+    velocity_estimate_cutoff_hz : float
+        Cutoff of the estimate's low-pass, Hz, > 0; ``math.inf`` (default): none, the plain
+        finite difference. Only with ``velocity_estimate``.
     """
 
     delay_periods: int = 0
@@ -77,6 +92,8 @@ class Disturbances:
     noise_seed: int = 0
     torque_bandwidth_hz: float = math.inf
     armature_kg_m2: tuple[float, ...] = field(default=(0.0,) * 6)
+    velocity_estimate: bool = False
+    velocity_estimate_cutoff_hz: float = math.inf
 
     def __post_init__(self) -> None:
         d = self.delay_periods
@@ -104,6 +121,20 @@ class Disturbances:
             raise ParameterError(f"armature_kg_m2: expected 6 finite inertias >= 0 kg m^2 in joint order "
                                  f"{JOINT_NAMES}, got {self.armature_kg_m2!r}")
         object.__setattr__(self, "armature_kg_m2", a)
+        if not isinstance(self.velocity_estimate, bool):
+            raise ParameterError(f"velocity_estimate: expected True or False, got {self.velocity_estimate!r}")
+        c = self.velocity_estimate_cutoff_hz
+        if isinstance(c, bool) or not isinstance(c, (int, float, np.floating)) or math.isnan(c) or c <= 0:
+            raise ParameterError(f"velocity_estimate_cutoff_hz: expected a cutoff > 0 Hz (inf: no low-pass), "
+                                 f"got {c!r}")
+        object.__setattr__(self, "velocity_estimate_cutoff_hz", float(c))
+        if not self.velocity_estimate and math.isfinite(c):
+            raise ParameterError(f"velocity_estimate_cutoff_hz: expected inf (the default) without a velocity "
+                                 f"estimate, got {c!r}")
+        if self.velocity_estimate and self.velocity_noise_sd_rad_s > 0:
+            raise ParameterError(f"velocity_noise_sd_rad_s: expected 0 with a velocity estimate (the law "
+                                 f"sees the rate estimated from the angles, no measured rate), got "
+                                 f"{self.velocity_noise_sd_rad_s!r}")
 
     @property
     def noisy(self) -> bool:
@@ -120,8 +151,8 @@ class Disturbances:
 
     @property
     def loop_is_zero(self) -> bool:
-        """No delay, noise or bandwidth: nothing that needs a control period (armature may be set)."""
-        return self.delay_periods == 0 and not self.noisy and not self.filtered
+        """No delay, noise, bandwidth or velocity estimate: nothing that needs a control period (armature may be set)."""
+        return self.delay_periods == 0 and not self.noisy and not self.filtered and not self.velocity_estimate
 
     @property
     def is_zero(self) -> bool:
@@ -143,6 +174,10 @@ class Disturbances:
         if self.noisy:
             parts.append(f"noise {self.position_noise_sd_rad:g} rad / {self.velocity_noise_sd_rad_s:g} "
                          f"rad/s (seed {self.noise_seed})")
+        if self.velocity_estimate:
+            parts.append("velocity estimated from the angles" + (
+                f" (low-pass {self.velocity_estimate_cutoff_hz:g} Hz)" if math.isfinite(self.velocity_estimate_cutoff_hz)
+                else " (finite difference)"))
         if self.filtered:
             parts.append(f"torque bandwidth {self.torque_bandwidth_hz:g} Hz")
         if self.has_armature:
@@ -150,13 +185,17 @@ class Disturbances:
         return ", ".join(parts)
 
     def to_dict(self) -> dict:
-        """Plain data for the results (``torque_bandwidth_hz`` None: no bandwidth limit)."""
+        """Plain data for the results (``torque_bandwidth_hz`` None: no bandwidth limit;
+        ``velocity_estimate_cutoff_hz`` None: no low-pass)."""
         out = {"delay_periods": self.delay_periods,
                "position_noise_sd_rad": self.position_noise_sd_rad,
                "velocity_noise_sd_rad_s": self.velocity_noise_sd_rad_s,
                "noise_seed": self.noise_seed,
                "torque_bandwidth_hz": self.torque_bandwidth_hz if self.filtered else None}
         out.update({f"armature_{j}_kg_m2": v for j, v in zip(JOINT_NAMES, self.armature_kg_m2)})
+        out["velocity_estimate"] = self.velocity_estimate
+        c = self.velocity_estimate_cutoff_hz
+        out["velocity_estimate_cutoff_hz"] = c if math.isfinite(c) else None
         return out
 
 

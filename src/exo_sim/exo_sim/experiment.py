@@ -102,7 +102,9 @@ class Reading:
         The per-joint saturation the laws applied, N m (0 = none on that joint); None: no
         saturation on any joint (or not known: bags).
     model_mismatch : ModelMismatch
-        How the controller's model was made wrong (:mod:`exo_sim.mismatch`; exact by default).
+        How the controller's model was made wrong (:mod:`exo_sim.mismatch`; exact by default):
+        a global mass error, the exoskeleton unknown, per-segment scale factors, random factors
+        per trial (each trial's own controller model, seeded by (seed, condition, trial)).
     """
 
     reference_mode: ReferenceMode = ReferenceMode.EXACT
@@ -201,7 +203,7 @@ class ExperimentSpec:
             raise ParameterError(f"model_mismatch: expected a ModelMismatch, got {self.model_mismatch!r}")
         if not self.disturbances.loop_is_zero and any(m.mode != "sampled" for m in self.modes):
             raise ParameterError(f"disturbances: expected only sampled modes with a delay, sensor "
-                                 f"noise or torque bandwidth, got {[m.label for m in self.modes]}")
+                                 f"noise, velocity estimate or torque bandwidth, got {[m.label for m in self.modes]}")
         for c in self.conditions:
             protocol.check_period(c.period, f"condition {c.label}: period")
             for w in self.metric_windows:
@@ -387,8 +389,9 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     n = spec.trials
     counts = [n] * len(conds)
     plant = LegDynamics.stack([c.plant for c in conds], counts)
-    controller = LegDynamics.stack([spec.model_mismatch.controller_model(c.controller_model or c.plant)
-                                    for c in conds], counts)
+    row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in range(n)])
+    controller = spec.model_mismatch.controller_dynamics([c.controller_model or c.plant for c in conds],
+                                                         counts, row_seeds)
     refs = RowReferences([c.reference for c in conds], counts)
     pelvis = RowPelvis([c.reference for c in conds], counts) if spec.pelvis == "prescribed" else None
     offsets = np.concatenate([spec.offsets_deg(i) for i in range(len(conds))])
@@ -396,7 +399,6 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     qa0 = q0 + clinical_rate_to_model(offsets)
     duration = max(c.period for c in conds)
     ctrl_ref = controller_reference(spec, duration)
-    row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in range(n)])
     jobs = [(law, mode) for mode in spec.modes for law in spec.controllers]
     rows: list[TrialRow] = []
     traces = {}

@@ -115,6 +115,51 @@ def _period(text: str) -> float:
     return protocol.check_period(v, "--period")
 
 
+def _number(text: str, option: str, expected: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"{option}: expected {expected}, got {text!r}") from None
+
+
+def _factor(option: str):
+    def factor(text: str) -> float:
+        v = _number(text, option, "3 finite scale factors > 0 (thigh shank foot)")
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(f"{option}: expected 3 finite scale factors > 0 (thigh shank foot; a factor "
+                                 f"<= 0 makes the segment's value <= 0), got {text!r}")
+        return v
+    factor.__name__ = option
+    return factor
+
+
+def _percent(text: str) -> float:
+    v = _number(text, "--controller-random-mismatch", "a percentage >= 0 and < 100")
+    if not (math.isfinite(v) and 0 <= v < 100):
+        raise ParameterError(f"--controller-random-mismatch: expected a percentage >= 0 and < 100, got {text!r}")
+    return v
+
+
+def _seed(option: str):
+    def seed(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = -1
+        if v < 0:
+            raise ParameterError(f"{option}: expected an integer >= 0, got {text!r}")
+        return v
+    seed.__name__ = option
+    return seed
+
+
+def _velocity_cutoff(text: str) -> float:
+    v = _number(text, "--velocity-estimate", "a low-pass cutoff > 0 Hz or inf (none)")
+    if not (v > 0):
+        raise ParameterError(f"--velocity-estimate: expected a low-pass cutoff > 0 Hz or inf (none), got {text!r}")
+    return v
+
+
 def _parser() -> argparse.ArgumentParser:
     doc = __doc__.split("\n\n")
     p = _Parser(prog="exo-experiment", description="\n\n".join(doc[:2]),
@@ -184,6 +229,22 @@ def _parser() -> argparse.ArgumentParser:
                         "(exo_sim.mismatch; default 0, the exact model)")
     p.add_argument("--controller-without-exoskeleton", action="store_true",
                    help="model mismatch: the exoskeleton masses unknown to the controller")
+    for q, what in (("mass", "mass (human + exoskeleton)"), ("length", "length (and centre-of-mass distance)"),
+                    ("inertia", "centroidal moment of inertia")):
+        p.add_argument(f"--controller-{q}-scale", nargs=3, metavar=("THIGH", "SHANK", "FOOT"),
+                       type=_arg(_factor(f"--controller-{q}-scale")),
+                       help=f"model mismatch: the controller's thigh, shank and foot {what} x these factors "
+                            f"(> 0; both sides alike; default 1 1 1)")
+    p.add_argument("--controller-random-mismatch", type=_arg(_percent), default=0.0, metavar="PERCENT",
+                   help="model mismatch: every trial draws each controller mass, length and inertia factor "
+                        "(thigh, shank, foot) x (1 + U(-PERCENT, PERCENT) %%), seeded by "
+                        "--controller-mismatch-seed, condition and trial (default 0: none)")
+    p.add_argument("--controller-mismatch-seed", type=_arg(_seed("--controller-mismatch-seed")), default=0,
+                   metavar="S", help="seed of --controller-random-mismatch (default 0)")
+    p.add_argument("--velocity-estimate", type=_arg(_velocity_cutoff), metavar="HZ|inf",
+                   help="the law sees the rate estimated from the measured angles (finite difference over "
+                        "one control period, then a first-order low-pass with this cutoff in Hz; inf: none) "
+                        "instead of the measured rate (sampled mode only; exo_control.sensing)")
     p.add_argument("--stability-map", action="store_true",
                    help="print the stability map against control rate and delay (exo_sim.stability; "
                         "the other options after it are that command's: --subject, --trials, --seed...)")
@@ -232,8 +293,14 @@ def build_spec(args) -> ExperimentSpec:
     gains = Gains.from_yaml(args.gains) if args.gains else Gains.default()
     if args.torque_limit is not None:
         gains = Gains(gains.kp, gains.kd, args.torque_limit, source=f"{gains.source} + --torque-limit")
+    estimate = args.velocity_estimate is not None
+    if estimate and args.velocity_noise_sd:
+        raise ParameterError(f"--velocity-noise-sd: expected 0 with --velocity-estimate (the law sees the rate "
+                             f"estimated from the angles), got {args.velocity_noise_sd!r}")
     disturbances = Disturbances(args.delay_periods, args.position_noise_sd, args.velocity_noise_sd,
-                                args.noise_seed, args.torque_bandwidth, parse_armature(args.armature))
+                                args.noise_seed, args.torque_bandwidth, parse_armature(args.armature),
+                                velocity_estimate=estimate,
+                                velocity_estimate_cutoff_hz=args.velocity_estimate if estimate else math.inf)
     return ExperimentSpec(conditions=tuple(conditions), controllers=tuple(args.controller),
                           trials=args.trials, seed=args.seed,
                           initial_offset_deg=tuple(args.initial_offset_deg) if args.initial_offset_deg else None,
@@ -241,8 +308,11 @@ def build_spec(args) -> ExperimentSpec:
                           reference_mode=args.reference, reference_rate_hz=args.reference_rate,
                           metric_windows=(args.metrics_from,), pd_g_gravity_sign=args.pd_g_gravity_sign,
                           disturbances=disturbances,
-                          model_mismatch=ModelMismatch(args.controller_mass_error,
-                                                       not args.controller_without_exoskeleton),
+                          model_mismatch=ModelMismatch(
+                              args.controller_mass_error, not args.controller_without_exoskeleton,
+                              *(tuple(getattr(args, f"controller_{q}_scale") or (1.0,) * 3)
+                                for q in ("mass", "length", "inertia")),
+                              args.controller_random_mismatch, args.controller_mismatch_seed),
                           engine=args.engine)
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from exo_control.desired import StreamedReference, evaluate as evaluate_stream
 from exo_control.laws import ComputedTorque, PD, PDGravity
+from exo_control.sensing import VelocityEstimate
 from exo_dynamics.errors import ParameterError, ShapeError
 from exo_dynamics.legs import LegDynamics
 
@@ -209,6 +210,8 @@ def simulate_compiled(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, q
     if seeds.ndim not in (1, 2) or seeds.shape[0] != n:
         raise ShapeError(f"row_seeds: expected shape ({n},) or ({n}, S), got {seeds.shape}")
     filt_e, filt_m = filter_weights(d, h)
+    est = (VelocityEstimate(d.velocity_estimate_cutoff_hz, 1.0 / settings.control_rate_hz)
+           if d.velocity_estimate else None)    # its weights only: the state lives in the kernel
     plant = _param_rows(plant_dyn, n)
     ctrl = _param_rows(law.dynamics, n)
     arm = np.array(np.broadcast_to(plant_dyn.armature_rows(n), (n, 6)), dtype=float)  # writable: one compiled signature
@@ -227,7 +230,8 @@ def simulate_compiled(dynamics: LegDynamics, law, reference: ReferenceFn, qa0, q
             sign, kp, kd, lim, exact_q, exact_out, ref_row[sl].astype(np.int64), ctrl_tab,
             ctrl_row[sl].astype(np.int64), pelvis_acc is not None, pel_tab,
             pel_row[sl].astype(np.int64), d.delay_periods, pos, vel, d.noisy, filt_e, filt_m,
-            d.filtered, out["q"][sl], out["qd"][sl], out["tau"][sl], out["tau_ff"][sl],
+            d.filtered, est is not None, est is not None and est.plain, est.alpha if est else 0.0,
+            est.period_s if est else 1.0, out["q"][sl], out["qd"][sl], out["tau"][sl], out["tau_ff"][sl],
             out["tau_fb"][sl], out["q_d"][sl], out["qd_d"][sl], diverged_at[sl])
         if progress:
             progress(sl.stop / n)

@@ -105,9 +105,9 @@ class SteppedPlant:
         if pelvis not in ("held", "prescribed"):
             raise ParameterError(f"pelvis: expected 'held' or 'prescribed', got {pelvis!r}")
         self.actuator = Disturbances() if actuator is None else actuator
-        if self.actuator.delay_periods or self.actuator.noisy:
-            raise ParameterError(f"actuator: expected only a torque bandwidth and an armature (delay and "
-                                 f"sensor noise are the controller's), got {self.actuator.label}")
+        if self.actuator.delay_periods or self.actuator.noisy or self.actuator.velocity_estimate:
+            raise ParameterError(f"actuator: expected only a torque bandwidth and an armature (delay, "
+                                 f"sensor noise and velocity estimate are the controller's), got {self.actuator.label}")
         self.settings = SimSettings("sampled", control_rate_hz, max_plant_dt=max_plant_dt)
         self.h, self.sub, _ = self.settings.steps()
         period_ns = 1e9 / control_rate_hz

@@ -41,6 +41,8 @@ from exo_dynamics.errors import ParameterError, ShapeError
 from exo_dynamics.joints import model_rate_to_clinical_deg
 from exo_dynamics.legs import LegDynamics
 
+from exo_control.sensing import VelocityEstimate
+
 from .disturbances import Disturbances, filter_weights, noise_sequence
 
 MODES = ("sampled", "continuous")
@@ -202,8 +204,8 @@ def checked_call(qa0, qda0, duration, settings: SimSettings, disturbances):
         if not isinstance(disturbances, Disturbances):
             raise ParameterError(f"disturbances: expected a Disturbances, got {type(disturbances).__name__}")
         if settings.mode != "sampled" and not disturbances.loop_is_zero:
-            raise ParameterError(f"disturbances: expected the sampled mode for a delay, sensor noise or "
-                                 f"torque bandwidth, got mode {settings.mode!r}")
+            raise ParameterError(f"disturbances: expected the sampled mode for a delay, sensor noise, "
+                                 f"velocity estimate or torque bandwidth, got mode {settings.mode!r}")
     return qa, qda, n
 
 
@@ -332,7 +334,7 @@ def _simulate_sampled(dynamics, law, ref, ctrl_ref, pel, qa, qda, n, k_samples, 
     """The sampled loop of :func:`simulate`, with its disturbances (None: none).
 
     Control update u (time u / rate) computes the command from the state the sensors report
-    (true state + noise u); the command of update u - N is applied over period u (zero torque
+    (true state + noise u; with a velocity estimate, the rate estimated from those angles); the command of update u - N is applied over period u (zero torque
     for u < N). The feed-forward / feedback parts are computed only for the commands that are
     applied at an output sample (recorded there), the law alone otherwise, as the undisturbed
     loop does.
@@ -357,6 +359,8 @@ def _simulate_sampled(dynamics, law, ref, ctrl_ref, pel, qa, qda, n, k_samples, 
         raise ParameterError("disturbances: expected a law with feed-forward / feedback parts for a "
                              "torque bandwidth, got one without")
     f_e, f_m = filter_weights(dist, h)
+    estimate = (VelocityEstimate(dist.velocity_estimate_cutoff_hz, 1.0 / settings.control_rate_hz)
+                if dist.velocity_estimate else None)
     y = np.zeros((n, 6))      # the actuator's torque (first-order lag) and its feed-forward part
     y_ff = np.zeros((n, 6))
 
@@ -364,6 +368,8 @@ def _simulate_sampled(dynamics, law, ref, ctrl_ref, pel, qa, qda, n, k_samples, 
         """Push the command of update u; return the (tau, ff, fb) applied over period u."""
         if dist.noisy:
             q, v = q + pos_noise[u], v + vel_noise[u]
+        if estimate is not None:  # the rate from the measured angles instead of the measured rate
+            v = estimate.update(q, v)
         q_d, qd_d, qdd_d = ctrl_ref(t)
         p = pel(t)
         if filtered or (u + delay) % per_out == 0:
