@@ -40,4 +40,10 @@ exo_controller:
     velocity_noise_sd_rad_s: 0.0  # rad/s
     noise_seed: 0
     noise_trial: 0
+    # The rate the law sees estimated from the (noisy) angles instead of the measured rate: backward
+    # difference over one control period (1 / control_rate_hz, the plant's), then a first-order
+    # low-pass (0 = none); the offline runner's --velocity-estimate.
+    velocity_estimate: false
+    velocity_estimate_cutoff_hz: 0.0  # Hz
+    control_rate_hz: 1000.0           # Hz
     controller_name: exo_controller  # topic prefix: /<controller_name>/commands, /controller_state

@@ -62,7 +62,23 @@ CASES = [
      ["plant_simulator.initial_offset_deg: expected 6 finite offsets in clinical degrees (|x| < 90"]),
     ("speed", lambda t: ["--speed", "30"], ["gait_player.speed_m_s: expected a finite number >= 0.1 and <= 3 m/s, got 30.0"]),
     ("timeout", lambda t: ["--timeout", "0"], ["--timeout: expected seconds > 0, got 0.0"]),
+    ("velocity estimate cutoff", lambda t: ["--velocity-estimate", "-3"],
+     ["--velocity-estimate: expected a low-pass cutoff > 0 Hz or inf (none), got -3.0"]),
+    ("velocity estimate with velocity noise", lambda t: ["--velocity-estimate", "30", "--velocity-noise-sd", "0.1"],
+     ["--velocity-noise-sd: expected 0 with --velocity-estimate", "got 0.1"]),
 ]
+
+
+def test_velocity_estimate_reaches_the_controller_parameters():
+    from exo_bringup.nodes import CONTROLLER, RunChoices, run_parameters
+
+    ctrl = run_parameters(RunChoices(velocity_estimate_hz=30.0, control_rate_hz=500.0))[CONTROLLER.node]
+    assert (ctrl["velocity_estimate"], ctrl["velocity_estimate_cutoff_hz"], ctrl["control_rate_hz"]) == (True, 30.0, 500.0)
+    plain = run_parameters(RunChoices(velocity_estimate_hz=float("inf")))[CONTROLLER.node]
+    assert plain["velocity_estimate"] and plain["velocity_estimate_cutoff_hz"] == 0.0   # 0: no low-pass
+    assert "velocity_estimate" not in run_parameters(RunChoices())[CONTROLLER.node]
+    for values in (ctrl, plain):
+        assert not any(CONTROLLER[k].check(v) for k, v in values.items() if CONTROLLER[k].check), values
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])

@@ -5,6 +5,7 @@ reference mode (parity): the controller interpolating the 100 Hz stream (hermite
 and the controller on the exact reference."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -249,6 +250,31 @@ def test_parity_with_offline_runner_delay_noise_saturation(tmp_path):
     offline = run_experiment(spec).rows[0]
     undisturbed = _offline(["ct"], ReferenceMode.HERMITE)["ct"]
     assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-3   # the disturbances do act
+    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
+        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+
+
+def test_parity_with_offline_runner_velocity_estimate(tmp_path):
+    """The velocity estimate as a controller parameter (issue #12 item 1): CT seeing the rate from the
+    noisy angles (finite difference + 30 Hz low-pass) in the graph gives the offline runner's metrics
+    for the same settings to 1e-6 deg, and exo-analyze reads the setting back from the bag."""
+    from exo_sim.disturbances import Disturbances
+
+    bag = _bringup(tmp_path, ["ct"], "--velocity-estimate", "30", "--position-noise-sd", "0.002",
+                   "--noise-seed", "5")["ct"]
+    rows, _, problems = analyze_bags([bag])
+    assert len(rows) == 1 and not _problems(problems[str(bag)]), problems
+    dist = Disturbances(position_noise_sd_rad=0.002, noise_seed=5, velocity_estimate=True,
+                        velocity_estimate_cutoff_hz=30.0)
+    assert rows[0].reading.disturbances == dist
+    spec = ExperimentSpec(
+        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
+        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
+        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, disturbances=dist)
+    offline = run_experiment(spec).rows[0]
+    noise_only = run_experiment(replace(spec, disturbances=Disturbances(position_noise_sd_rad=0.002,
+                                                                        noise_seed=5))).rows[0]
+    assert abs(offline["rmse_deg"] - noise_only["rmse_deg"]) > 1e-3   # the estimate does act
     for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
         assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
 

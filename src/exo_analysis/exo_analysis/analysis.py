@@ -329,7 +329,9 @@ def _reading(s: dict, run: BagRun, problems: list):
                             velocity_noise_sd_rad_s=float(d.get("velocity_noise_sd_rad_s") or 0.0),
                             noise_seed=int(d.get("noise_seed") or 0),
                             torque_bandwidth_hz=float(bandwidth) if bandwidth else math.inf,
-                            armature_kg_m2=tuple(d.get("armature_kg_m2") or (0.0,) * 6))
+                            armature_kg_m2=tuple(d.get("armature_kg_m2") or (0.0,) * 6),
+                            velocity_estimate=bool(d.get("velocity_estimate") or False),
+                            velocity_estimate_cutoff_hz=float(d.get("velocity_estimate_cutoff_hz") or math.inf))
         limit = tuple(float(x) for x in ((s.get("gains") or {}).get("torque_limit") or ()))
     except (ExoError, TypeError, ValueError) as exc:
         problems.append(f"settings: disturbances / reference_mode: {exc}; the rows carry no reading")

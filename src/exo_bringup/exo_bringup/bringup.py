@@ -173,6 +173,13 @@ def validate(args) -> dict:
             raise InputError(f"--trajectory {args.trajectory}: {str(exc).splitlines()[0]}") from None
     _writable_dir(args.bag_dir, "--bag-dir")
     _armature(args)
+    if args.velocity_estimate is not None:
+        if not args.velocity_estimate > 0:
+            raise InputError(f"--velocity-estimate: expected a low-pass cutoff > 0 Hz or inf (none), got "
+                             f"{args.velocity_estimate}")
+        if args.velocity_noise_sd:
+            raise InputError(f"--velocity-noise-sd: expected 0 with --velocity-estimate (the law sees the rate "
+                             f"estimated from the angles), got {args.velocity_noise_sd}")
     for option in ("timeout", "stop_timeout", "realtime_lead"):
         v = getattr(args, option)
         if not v > 0:
@@ -197,7 +204,8 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         delay_periods=args.delay_periods, position_noise_sd_rad=args.position_noise_sd,
         velocity_noise_sd_rad_s=args.velocity_noise_sd, noise_seed=args.noise_seed,
         torque_limit_nm=tuple(args.torque_limit or ()), torque_bandwidth_hz=args.torque_bandwidth,
-        armature_kg_m2=_armature(args), bag_dir=str(bag_dir)))
+        armature_kg_m2=_armature(args), velocity_estimate_hz=args.velocity_estimate or 0.0,
+        bag_dir=str(bag_dir)))
 
 
 def _armature(args) -> tuple[float, ...]:
@@ -229,7 +237,10 @@ def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
             "disturbances": {"delay_periods": args.delay_periods, "position_noise_sd_rad": args.position_noise_sd,
                              "velocity_noise_sd_rad_s": args.velocity_noise_sd, "noise_seed": args.noise_seed,
                              "torque_bandwidth_hz": args.torque_bandwidth or None,
-                             "armature_kg_m2": list(_armature(args)) if args.armature else None},
+                             "armature_kg_m2": list(_armature(args)) if args.armature else None,
+                             "velocity_estimate": args.velocity_estimate is not None,
+                             "velocity_estimate_cutoff_hz": (args.velocity_estimate if args.velocity_estimate
+                                                             not in (None, float("inf")) else None)},
             "gains": gains.to_dict(),
             "effort_convention": EFFORT_CONVENTION.value, "started": datetime.now().isoformat(timespec="seconds")}
 
@@ -430,6 +441,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="actuator torque bandwidth: first-order lag with this cutoff, Hz (the plant's "
                         "torque_bandwidth_hz; default 0: none)")
     p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2", help=ARMATURE_HELP)
+    p.add_argument("--velocity-estimate", type=float, metavar="HZ|inf",
+                   help="the controller's law sees the rate estimated from the measured angles (finite "
+                        "difference over one control period, then a first-order low-pass with this cutoff; "
+                        "inf: none) instead of the measured rate (exo-experiment's --velocity-estimate)")
     p.add_argument("--reference-mode", choices=[m.value for m in ReferenceMode], default="hermite",
                    help="how the controller evaluates the 100 Hz desired stream at each state: hermite "
                         "(interpolated, default), fd (finite differences), exact (the analytic reference, "

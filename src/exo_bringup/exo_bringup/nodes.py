@@ -37,7 +37,10 @@ class RunChoices:
     ``initial_offset_deg`` empty means the seeded offsets; the disturbances (actuator delay,
     sensor noise, saturation) are the controller's (:mod:`exo_control.sensing`), the actuator's
     torque bandwidth (0: none) and armature (empty: none) the plant's, as the offline runner's
-    options of the same names.
+    options of the same names. ``velocity_estimate_hz`` is the controller's velocity estimate
+    from the angles (:class:`exo_control.sensing.VelocityEstimate`): 0 none (the measured rate),
+    a low-pass cutoff in Hz, or inf (the plain finite difference); exo-experiment's
+    ``--velocity-estimate``.
     """
 
     controller: str = "ct"
@@ -60,6 +63,7 @@ class RunChoices:
     torque_limit_nm: tuple = ()
     torque_bandwidth_hz: float = 0.0
     armature_kg_m2: tuple = ()
+    velocity_estimate_hz: float = 0.0
     bag_dir: str = ""
 
     @classmethod
@@ -107,6 +111,10 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
     for name in ("position_noise_sd_rad", "velocity_noise_sd_rad_s"):
         if getattr(c, name):
             ctrl[name] = float(getattr(c, name))
+    if c.velocity_estimate_hz:
+        ctrl.update(velocity_estimate=True, control_rate_hz=float(c.control_rate_hz),
+                    velocity_estimate_cutoff_hz=(float(c.velocity_estimate_hz)
+                                                 if c.velocity_estimate_hz != float("inf") else 0.0))
     if c.torque_limit_nm:
         ctrl["torque_limit"] = [float(x) for x in c.torque_limit_nm]
     recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}

@@ -41,7 +41,9 @@ Publishes
 
 Disturbances (issue #12; the offline runner's definitions, :mod:`exo_control.sensing`): sensor
 noise on the state the law sees (``position_noise_sd_rad``, ``velocity_noise_sd_rad_s``,
-``noise_seed``, ``noise_trial``: the same numbers as that offline trial) and an actuator delay of
+``noise_seed``, ``noise_trial``: the same numbers as that offline trial), the rate estimated from the
+angles instead of the measured one (``velocity_estimate``, ``velocity_estimate_cutoff_hz``,
+``control_rate_hz``) and an actuator delay of
 ``delay_periods`` states; the saturation is ``torque_limit``, model mismatch ``subject`` /
 ``exoskeleton``. The controller state's feedback and output are what the law saw and what was
 published.
@@ -56,6 +58,7 @@ running law is unchanged; the new law acts from the next state on. ``kp``, ``kd`
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -77,7 +80,7 @@ from .controller_params import CONTROLLER
 from .desired import ReferenceMode, StreamFollower, Wait
 from .gains import Gains
 from .laws import LAW_NAMES, make_law
-from .sensing import CommandDelay, SensorNoise
+from .sensing import CommandDelay, SensorNoise, VelocityEstimate
 
 #: ``header.frame_id`` of a command computed on the newest desired sample held (the stream late).
 HOLD_FRAME = "desired_hold"
@@ -114,8 +117,10 @@ class Controller(Node):
         self.desired_names = NameMap(JOINT_NAMES)
         self.follower = StreamFollower(self.mode, self.reference, p["stream_timeout_s"])
         # what lies between the loop and the law (exo_control.sensing; the offline runner's definitions)
+        estimate = (VelocityEstimate(p["velocity_estimate_cutoff_hz"] or math.inf, 1.0 / p["control_rate_hz"])
+                    if p["velocity_estimate"] else None)
         self.sensor = SensorNoise(p["position_noise_sd_rad"], p["velocity_noise_sd_rad_s"], p["noise_seed"],
-                                  (0, p["noise_trial"]))
+                                  (0, p["noise_trial"]), estimate)
         self.delay = CommandDelay(p["delay_periods"])
         self.last_stamp_ns = 0  # stamp of the last state answered (the time of a law switch)
         self.answered = 0

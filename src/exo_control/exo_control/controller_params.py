@@ -46,6 +46,13 @@ CONTROLLER = NodeParameters(
                   "the law sees, rad/s", number(lo=0.0, hi=100.0, unit="rad/s")),
         ParamSpec("noise_seed", 0, "seed of the sensor noise (the offline runner's --noise-seed)", integer(lo=0)),
         ParamSpec("noise_trial", 0, "the offline trial whose noise this run draws (row seed (0, trial))", integer(lo=0)),
+        ParamSpec("velocity_estimate", False, "the law sees the rate estimated from the (noisy) angles: backward "
+                  "difference over one control period, then a first-order low-pass (exo_control.sensing."
+                  "VelocityEstimate), instead of the measured rate"),
+        ParamSpec("velocity_estimate_cutoff_hz", 0.0, "cutoff of the velocity estimate's low-pass, Hz; 0 = none "
+                  "(the plain finite difference)", number(lo=0.0, unit="Hz")),
+        ParamSpec("control_rate_hz", 1000.0, "control rate the velocity estimate's difference divides by (the "
+                  "plant's control_rate_hz), Hz", number(lo=0.0, lo_open=True, unit="Hz")),
         ParamSpec("controller_name", "exo_controller", "topic prefix: /<controller_name>/commands"),
         ParamSpec("wait_command_subscribers", 0, "answer states only once the commands have this many matched "
                   "subscriptions (exo-bringup: 2, the plant and the recorder, so no command is published before "
