@@ -207,3 +207,15 @@ def test_cli_per_segment_and_random(tmp_path, capsys):
             main(["--trials", "1", "--out", str(out), *argv])
         err = capsys.readouterr().err
         assert msg in err and err.count("\n") == 1, err
+
+
+def test_every_leg_mass_scaled_alike_is_the_global_mass_error(cond):
+    """Cross-check of the two paths: leg mass factors 1.2 (per-row scaled parameters) give the rows
+    of mass_error 0.2 (the rebuilt subject; the trunk, also scaled there, does not enter the legs)."""
+    a = run_experiment(ExperimentSpec(conditions=cond, trials=2, seed=2, model_mismatch=ModelMismatch(0.2)))
+    b = run_experiment(ExperimentSpec(conditions=cond, trials=2, seed=2,
+                                      model_mismatch=ModelMismatch(mass_scale=(1.2, 1.2, 1.2))))
+    for x, y in zip(a.rows, b.rows):
+        assert math.isclose(x.rmse_deg, y.rmse_deg, rel_tol=1e-9)
+        assert math.isclose(x.torque_rms_nm, y.torque_rms_nm, rel_tol=1e-9)
+    assert any(x.rmse_deg != r.rmse_deg for x, r in zip(a.rows, rows(cond).rows))
