@@ -163,6 +163,10 @@ def test_random_mismatch_in_the_runner(cond):
             assert r.rmse_deg != exact[(r.controller, r.trial)].rmse_deg
         d = r.to_dict()
         assert d["controller_random_mismatch_percent"] == 20.0 and d["controller_mismatch_seed"] == 1
+        f = spec["model_mismatch"].factors((0, r.trial))     # each row names its own trial's factors
+        assert d["trial_controller_mass_factor_thigh"] == f[0, 0]
+        assert d["trial_controller_inertia_factor_foot"] == f[2, 2]
+    assert "trial_controller_mass_factor_thigh" not in rows(cond).rows[0].to_dict()
     other = run_experiment(ExperimentSpec(**{**spec, "model_mismatch": ModelMismatch(random_percent=20.0, seed=2)}))
     assert [r.rmse_deg for r in other.rows if r.controller == "ct"] != [r.rmse_deg for r in ct]
     num = run_experiment(ExperimentSpec(**spec, engine=Engine.NUMPY))

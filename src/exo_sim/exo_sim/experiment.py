@@ -39,7 +39,7 @@ from . import protocol
 from .metrics import ColumnAccess, MetricValues, improvement_percent, mean_std, trial_metrics
 from .protocol import OFFSET_RANGE_DEG, MetricSpec, MetricWindow
 from .disturbances import Disturbances
-from .mismatch import ModelMismatch
+from .mismatch import SCALED_QUANTITIES, SCALED_SEGMENTS, ModelMismatch
 from .fast import Engine, run_simulation
 from .simulate import RowPelvis, RowReferences, SimSettings
 
@@ -252,6 +252,10 @@ class TrialRow(ColumnAccess):
 
     ``metrics`` is None for a diverged trial (never numbers). ``to_dict()`` gives the results
     files' flat columns (``offset_<joint>_deg``, ``rmse_<joint>_deg``, ... as before).
+    ``controller_factors`` (9 floats, dimensionless, or None) are the controller model's scale
+    factors this trial used when the mismatch is random (:meth:`exo_sim.mismatch.ModelMismatch.
+    factors`, rows mass, length, inertia x columns thigh, shank, foot, row-major), written as
+    ``trial_controller_<quantity>_factor_<segment>``.
     """
 
     condition: str
@@ -271,6 +275,7 @@ class TrialRow(ColumnAccess):
     offsets_deg: tuple[float, ...] | None = None
     reading: Reading | None = None
     improvement_vs_pd_percent: float | None = None
+    controller_factors: tuple[float, ...] | None = None
 
     @property
     def rmse_deg(self) -> float | None:
@@ -304,6 +309,9 @@ class TrialRow(ColumnAccess):
         out = self._head()
         if self.offsets_deg is not None:
             out.update({f"offset_{j}_deg": v for j, v in zip(JOINT_NAMES, self.offsets_deg)})
+        if self.controller_factors is not None:
+            names = [f"trial_controller_{q}_factor_{seg}" for q in SCALED_QUANTITIES for seg in SCALED_SEGMENTS]
+            out.update(zip(names, self.controller_factors))
         out.update(self._tail())
         return out
 
@@ -392,6 +400,8 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in range(n)])
     controller = spec.model_mismatch.controller_dynamics([c.controller_model or c.plant for c in conds],
                                                          counts, row_seeds)
+    factors = ([tuple(float(x) for x in spec.model_mismatch.factors(s).ravel()) for s in row_seeds]
+               if spec.model_mismatch.random_percent else [None] * len(row_seeds))
     refs = RowReferences([c.reference for c in conds], counts)
     pelvis = RowPelvis([c.reference for c in conds], counts) if spec.pelvis == "prescribed" else None
     offsets = np.concatenate([spec.offsets_deg(i) for i in range(len(conds))])
@@ -435,7 +445,8 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
                         offsets_deg=tuple(float(x) for x in offsets[ci * n + i]),
                         diverged=bool(died[i]),
                         diverged_at_s=float(res.diverged_at_s[ci * n + i]) if died[i] else None,
-                        metrics=None if died[i] else met.row(i), reading=reading))
+                        metrics=None if died[i] else met.row(i), reading=reading,
+                        controller_factors=factors[ci * n + i]))
             traces[TraceKey(cond.label, law_name, mode.label)] = Trace(
                 t=res.t[:k], q_deg=model_to_clinical_deg(res.q[ci * n, :k]),
                 q_d_deg=model_to_clinical_deg(res.q_d[ci * n, :k]), tau=res.tau[ci * n, :k],
