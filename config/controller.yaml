@@ -43,6 +43,15 @@ exo_controller:
     # The rate the law sees estimated from the (noisy) angles instead of the measured rate: backward
     # difference over one control period (1 / control_rate_hz, the plant's), then a first-order
     # low-pass (0 = none); the offline runner's --velocity-estimate.
+    # Model mismatch (exo_control.mismatch, as exo-experiment's --controller-* options): the
+    # controller's model from wrong parameters (the thigh, shank, foot factors on both sides; the
+    # random draw is the offline trial noise_trial's).
+    controller_mass_error: 0.0
+    controller_mass_scale: [1.0, 1.0, 1.0]
+    controller_length_scale: [1.0, 1.0, 1.0]
+    controller_inertia_scale: [1.0, 1.0, 1.0]
+    controller_random_mismatch_percent: 0.0   # %
+    controller_mismatch_seed: 0
     velocity_estimate: false
     velocity_estimate_cutoff_hz: 0.0  # Hz
     control_rate_hz: 1000.0           # Hz

@@ -62,6 +62,12 @@ CASES = [
      ["plant_simulator.initial_offset_deg: expected 6 finite offsets in clinical degrees (|x| < 90"]),
     ("speed", lambda t: ["--speed", "30"], ["gait_player.speed_m_s: expected a finite number >= 0.1 and <= 3 m/s, got 30.0"]),
     ("timeout", lambda t: ["--timeout", "0"], ["--timeout: expected seconds > 0, got 0.0"]),
+    ("controller mass scale", lambda t: ["--controller-mass-scale", "1", "0", "1"],
+     ["command line: exo_controller.controller_mass_scale: expected 3 finite numbers > 0", "got [1.0, 0.0, 1.0]"]),
+    ("controller random mismatch", lambda t: ["--controller-random-mismatch", "100"],
+     ["exo_controller.controller_random_mismatch_percent: expected a finite number >= 0 and <= 99.999 %"]),
+    ("controller mass error", lambda t: ["--controller-mass-error", "-1"],
+     ["exo_controller.controller_mass_error: expected a finite number > -1", "got -1.0"]),
     ("velocity estimate cutoff", lambda t: ["--velocity-estimate", "-3"],
      ["--velocity-estimate: expected a low-pass cutoff > 0 Hz or inf (none), got -3.0"]),
     ("velocity estimate with velocity noise", lambda t: ["--velocity-estimate", "30", "--velocity-noise-sd", "0.1"],
@@ -144,3 +150,16 @@ def test_node_parameter_files_are_found_in_the_checkout_or_the_override(tmp_path
     assert params_file_candidates("x.yaml")[0] == tmp_path / "x.yaml"
     with pytest.raises(ConfigFileError, match=r"^nothing\.yaml: expected a node parameter file .*got none$"):
         params_file("nothing.yaml")
+
+
+
+def test_model_mismatch_reaches_the_controller_parameters():
+    from exo_bringup.nodes import CONTROLLER, RunChoices, run_parameters
+
+    ctrl = run_parameters(RunChoices(controller_mass_error=0.1, controller_inertia_scale=(1.0, 1.0, 1.5),
+                                     controller_random_mismatch_percent=20.0, controller_mismatch_seed=3))[CONTROLLER.node]
+    assert ctrl["controller_mass_error"] == 0.1 and ctrl["controller_inertia_scale"] == [1.0, 1.0, 1.5]
+    assert ctrl["controller_random_mismatch_percent"] == 20.0 and ctrl["controller_mismatch_seed"] == 3
+    assert "controller_mass_scale" not in ctrl
+    assert not any(CONTROLLER[k].check(v) for k, v in ctrl.items() if CONTROLLER[k].check)
+    assert not any(k.startswith("controller_") and k != "controller" for k in run_parameters(RunChoices())[CONTROLLER.node])

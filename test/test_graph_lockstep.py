@@ -279,6 +279,29 @@ def test_parity_with_offline_runner_velocity_estimate(tmp_path):
         assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
 
 
+def test_parity_with_offline_runner_model_mismatch(tmp_path):
+    """Model mismatch as controller parameters (issue #12 item 1): CT on a model with per-segment
+    factors and a +/- 20 % random draw (offline trial 0's) in the graph gives the offline runner's
+    metrics to 1e-6 deg, and exo-analyze reads the mismatch back from the bag."""
+    from exo_sim.mismatch import ModelMismatch
+
+    bag = _bringup(tmp_path, ["ct"], "--controller-length-scale", "1.05", "1", "1", "--controller-random-mismatch",
+                   "20", "--controller-mismatch-seed", "1")["ct"]
+    rows, _, problems = analyze_bags([bag])
+    assert len(rows) == 1 and not _problems(problems[str(bag)]), problems
+    mm = ModelMismatch(length_scale=(1.05, 1.0, 1.0), random_percent=20.0, seed=1)
+    assert rows[0].reading.model_mismatch == mm
+    spec = ExperimentSpec(
+        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
+        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
+        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, model_mismatch=mm)
+    offline = run_experiment(spec).rows[0]
+    undisturbed = _offline(["ct"], ReferenceMode.HERMITE)["ct"]
+    assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-2   # the mismatch does act
+    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
+        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+
+
 def test_parity_with_offline_runner_actuator_bandwidth_and_armature(tmp_path):
     """The actuator as plant parameters (issue #12): a 12 Hz torque bandwidth and the geared_24
     armature in the graph's plant give the offline runner's metrics for the same actuator to

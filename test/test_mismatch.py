@@ -223,3 +223,18 @@ def test_every_leg_mass_scaled_alike_is_the_global_mass_error(cond):
         assert math.isclose(x.rmse_deg, y.rmse_deg, rel_tol=1e-9)
         assert math.isclose(x.torque_rms_nm, y.torque_rms_nm, rel_tol=1e-9)
     assert any(x.rmse_deg != r.rmse_deg for x, r in zip(a.rows, rows(cond).rows))
+
+
+def test_node_side_model_is_the_offline_trials_row(rng):
+    """ModelMismatch.one_dynamics (the controller node, one state at a time) = row (0, trial) of the
+    runner's per-row controller model, bit for bit; exact: the model's own legs; from_dict inverts to_dict."""
+    model = ExoModel.from_subject("M01")
+    mm = ModelMismatch(0.1, True, (1.1, 1, 0.9), (1, 1.05, 1), (1, 1, 1.4), random_percent=15, seed=2)
+    rows_ = mm.controller_dynamics([model], [4], np.array([(0, i) for i in range(4)]))
+    one = mm.one_dynamics(model, (0, 3))
+    qa, qda, x = rng.normal(size=(3, 4, 6))
+    for method in ("inverse", "forward"):
+        batch = getattr(rows_, method)(qa, qda, x)[3]
+        assert np.array_equal(getattr(one, f"{method}_one")(qa[3], qda[3], x[3]), batch), method
+    assert ModelMismatch().one_dynamics(model).params == model.leg_dynamics().params
+    assert ModelMismatch.from_dict(mm.to_dict()) == mm and ModelMismatch.from_dict({}) == ModelMismatch()

@@ -317,6 +317,7 @@ def _reading(s: dict, run: BagRun, problems: list):
     from exo_control.desired import ReferenceMode
     from exo_sim.disturbances import Disturbances
     from exo_sim.experiment import Reading
+    from exo_sim.mismatch import ModelMismatch
 
     mode, d = s.get("reference_mode"), s.get("disturbances")
     if mode is None or not isinstance(d, dict):
@@ -333,12 +334,13 @@ def _reading(s: dict, run: BagRun, problems: list):
                             velocity_estimate=bool(d.get("velocity_estimate") or False),
                             velocity_estimate_cutoff_hz=float(d.get("velocity_estimate_cutoff_hz") or math.inf))
         limit = tuple(float(x) for x in ((s.get("gains") or {}).get("torque_limit") or ()))
+        mismatch = ModelMismatch.from_dict(s.get("model_mismatch") or {})
     except (ExoError, TypeError, ValueError) as exc:
         problems.append(f"settings: disturbances / reference_mode: {exc}; the rows carry no reading")
         return None
     rate = run.stream.rate_hz if run.stream is not None else 100.0
     return Reading(reference_mode=reference, reference_rate_hz=rate if reference.sampled else None,
-                   disturbances=dist, torque_limit_nm=limit if any(limit) else None)
+                   disturbances=dist, torque_limit_nm=limit if any(limit) else None, model_mismatch=mismatch)
 
 
 def _labels(s: dict, run: BagRun) -> _Labels:

@@ -205,7 +205,21 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         velocity_noise_sd_rad_s=args.velocity_noise_sd, noise_seed=args.noise_seed,
         torque_limit_nm=tuple(args.torque_limit or ()), torque_bandwidth_hz=args.torque_bandwidth,
         armature_kg_m2=_armature(args), velocity_estimate_hz=args.velocity_estimate or 0.0,
-        bag_dir=str(bag_dir)))
+        controller_mass_error=args.controller_mass_error,
+        controller_mass_scale=tuple(args.controller_mass_scale or ()),
+        controller_length_scale=tuple(args.controller_length_scale or ()),
+        controller_inertia_scale=tuple(args.controller_inertia_scale or ()),
+        controller_random_mismatch_percent=args.controller_random_mismatch,
+        controller_mismatch_seed=args.controller_mismatch_seed, bag_dir=str(bag_dir)))
+
+
+def _mismatch(args):
+    """The controller's model mismatch of the command line (exo_control.mismatch.ModelMismatch)."""
+    from exo_control.mismatch import ModelMismatch
+
+    return ModelMismatch(args.controller_mass_error, True,
+                         *(tuple(getattr(args, f"controller_{q}_scale") or (1.0,) * 3) for q in ("mass", "length", "inertia")),
+                         args.controller_random_mismatch, args.controller_mismatch_seed)
 
 
 def _armature(args) -> tuple[float, ...]:
@@ -241,7 +255,7 @@ def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
                              "velocity_estimate": args.velocity_estimate is not None,
                              "velocity_estimate_cutoff_hz": (args.velocity_estimate if args.velocity_estimate
                                                              not in (None, float("inf")) else None)},
-            "gains": gains.to_dict(),
+            "gains": gains.to_dict(), "model_mismatch": _mismatch(args).to_dict(),
             "effort_convention": EFFORT_CONVENTION.value, "started": datetime.now().isoformat(timespec="seconds")}
 
 
@@ -441,6 +455,16 @@ def _parser() -> argparse.ArgumentParser:
                    help="actuator torque bandwidth: first-order lag with this cutoff, Hz (the plant's "
                         "torque_bandwidth_hz; default 0: none)")
     p.add_argument("--armature", nargs="+", metavar="PRESET|KG_M2", help=ARMATURE_HELP)
+    p.add_argument("--controller-mass-error", type=float, default=0.0, metavar="FRACTION",
+                   help="model mismatch: every segment mass of the controller's model x (1 + FRACTION)")
+    for q in ("mass", "length", "inertia"):
+        p.add_argument(f"--controller-{q}-scale", nargs=3, type=float, metavar=("THIGH", "SHANK", "FOOT"),
+                       help=f"model mismatch: the controller's thigh, shank, foot {q} x these factors (> 0)")
+    p.add_argument("--controller-random-mismatch", type=float, default=0.0, metavar="PERCENT",
+                   help="model mismatch: each controller factor also x (1 + U(-PERCENT, PERCENT) %%), the draw of "
+                        "exo-experiment's trial 0 (condition 0) with --controller-mismatch-seed")
+    p.add_argument("--controller-mismatch-seed", type=int, default=0, metavar="S",
+                   help="seed of --controller-random-mismatch (exo-experiment's)")
     p.add_argument("--velocity-estimate", type=float, metavar="HZ|inf",
                    help="the controller's law sees the rate estimated from the measured angles (finite "
                         "difference over one control period, then a first-order low-pass with this cutoff; "

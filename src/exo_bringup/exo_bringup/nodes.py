@@ -40,7 +40,9 @@ class RunChoices:
     options of the same names. ``velocity_estimate_hz`` is the controller's velocity estimate
     from the angles (:class:`exo_control.sensing.VelocityEstimate`): 0 none (the measured rate),
     a low-pass cutoff in Hz, or inf (the plain finite difference); exo-experiment's
-    ``--velocity-estimate``.
+    ``--velocity-estimate``. The ``controller_*`` mismatch fields are the controller's model mismatch
+    (:class:`exo_control.mismatch.ModelMismatch`; scales: thigh, shank, foot, empty = 1 1 1; the
+    random draw is the offline trial 0's), exo-experiment's options of the same names.
     """
 
     controller: str = "ct"
@@ -64,6 +66,12 @@ class RunChoices:
     torque_bandwidth_hz: float = 0.0
     armature_kg_m2: tuple = ()
     velocity_estimate_hz: float = 0.0
+    controller_mass_error: float = 0.0
+    controller_mass_scale: tuple = ()
+    controller_length_scale: tuple = ()
+    controller_inertia_scale: tuple = ()
+    controller_random_mismatch_percent: float = 0.0
+    controller_mismatch_seed: int = 0
     bag_dir: str = ""
 
     @classmethod
@@ -115,6 +123,14 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
         ctrl.update(velocity_estimate=True, control_rate_hz=float(c.control_rate_hz),
                     velocity_estimate_cutoff_hz=(float(c.velocity_estimate_hz)
                                                  if c.velocity_estimate_hz != float("inf") else 0.0))
+    for name in ("controller_mass_error", "controller_random_mismatch_percent"):
+        if getattr(c, name):
+            ctrl[name] = float(getattr(c, name))
+    if c.controller_mismatch_seed:
+        ctrl["controller_mismatch_seed"] = int(c.controller_mismatch_seed)
+    for q in ("mass", "length", "inertia"):
+        if getattr(c, f"controller_{q}_scale"):
+            ctrl[f"controller_{q}_scale"] = [float(x) for x in getattr(c, f"controller_{q}_scale")]
     if c.torque_limit_nm:
         ctrl["torque_limit"] = [float(x) for x in c.torque_limit_nm]
     recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}

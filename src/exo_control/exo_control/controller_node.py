@@ -45,7 +45,9 @@ noise on the state the law sees (``position_noise_sd_rad``, ``velocity_noise_sd_
 angles instead of the measured one (``velocity_estimate``, ``velocity_estimate_cutoff_hz``,
 ``control_rate_hz``) and an actuator delay of
 ``delay_periods`` states; the saturation is ``torque_limit``, model mismatch ``subject`` /
-``exoskeleton``. The controller state's feedback and output are what the law saw and what was
+``exoskeleton`` and ``controller_mass_error``, ``controller_{mass,length,inertia}_scale``,
+``controller_random_mismatch_percent``, ``controller_mismatch_seed`` (:mod:`exo_control.mismatch`,
+the offline trial ``noise_trial``'s model). The controller state's feedback and output are what the law saw and what was
 published.
 
 ``controller`` can be changed at run time (``ros2 param set /exo_controller controller pd_g``,
@@ -80,6 +82,7 @@ from .controller_params import CONTROLLER
 from .desired import ReferenceMode, StreamFollower, Wait
 from .gains import Gains
 from .laws import LAW_NAMES, make_law
+from .mismatch import ModelMismatch
 from .sensing import CommandDelay, SensorNoise, VelocityEstimate
 
 #: ``header.frame_id`` of a command computed on the newest desired sample held (the stream late).
@@ -101,7 +104,10 @@ class Controller(Node):
         self.mode = ReferenceMode.parse(p["reference_mode"])
         name = p["controller_name"]
         self.model = ExoModel.from_subject(p["subject"], exoskeleton=p["exoskeleton"])
-        self.dynamics = self.model.leg_dynamics()
+        self.mismatch = ModelMismatch(p["controller_mass_error"], True, *(tuple(p[f"controller_{q}_scale"]) for q in
+                                      ("mass", "length", "inertia")), p["controller_random_mismatch_percent"],
+                                      p["controller_mismatch_seed"])
+        self.dynamics = self.mismatch.one_dynamics(self.model, (0, p["noise_trial"]))
         # the analytic reference: exact and hold modes, and the prescribed pelvis motion
         self.reference = None
         if self.mode in (ReferenceMode.EXACT, ReferenceMode.HOLD) or self.pelvis == "prescribed":

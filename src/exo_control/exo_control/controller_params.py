@@ -45,7 +45,21 @@ CONTROLLER = NodeParameters(
         ParamSpec("velocity_noise_sd_rad_s", 0.0, "sensor noise: SD of the Gaussian noise added to the joint rates "
                   "the law sees, rad/s", number(lo=0.0, hi=100.0, unit="rad/s")),
         ParamSpec("noise_seed", 0, "seed of the sensor noise (the offline runner's --noise-seed)", integer(lo=0)),
-        ParamSpec("noise_trial", 0, "the offline trial whose noise this run draws (row seed (0, trial))", integer(lo=0)),
+        ParamSpec("noise_trial", 0, "the offline trial whose noise (and random model mismatch) this run draws "
+                  "(row seed (0, trial))", integer(lo=0)),
+        ParamSpec("controller_mass_error", 0.0, "model mismatch: every segment mass of the controller's model x "
+                  "(1 + this), dimensionless, > -1 (exo_control.mismatch)", number(lo=-1.0, lo_open=True)),
+        ParamSpec("controller_mass_scale", [1.0, 1.0, 1.0], "model mismatch: the controller's thigh, shank, foot "
+                  "mass x these factors (both sides alike)", vector(3, lo=0.0, lo_open=True)),
+        ParamSpec("controller_length_scale", [1.0, 1.0, 1.0], "model mismatch: the controller's thigh, shank, foot "
+                  "length (and centre-of-mass distance) x these factors", vector(3, lo=0.0, lo_open=True)),
+        ParamSpec("controller_inertia_scale", [1.0, 1.0, 1.0], "model mismatch: the controller's thigh, shank, foot "
+                  "centroidal inertia x these factors", vector(3, lo=0.0, lo_open=True)),
+        ParamSpec("controller_random_mismatch_percent", 0.0, "model mismatch: each of the nine factors also x (1 + "
+                  "U(-x, x) %), drawn for the offline trial noise_trial with controller_mismatch_seed, %",
+                  number(lo=0.0, hi=99.999, unit="%")),
+        ParamSpec("controller_mismatch_seed", 0, "seed of the random model mismatch (exo-experiment's "
+                  "--controller-mismatch-seed)", integer(lo=0)),
         ParamSpec("velocity_estimate", False, "the law sees the rate estimated from the (noisy) angles: backward "
                   "difference over one control period, then a first-order low-pass (exo_control.sensing."
                   "VelocityEstimate), instead of the measured rate"),
