@@ -5,7 +5,6 @@ reference mode (parity): the controller interpolating the 100 Hz stream (hermite
 and the controller on the exact reference."""
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -144,8 +143,7 @@ def test_parity_with_offline_runner_fd_and_hold(tmp_path, mode):
     rows, _, problems = analyze_bags([bag])
     assert len(rows) == 1 and not _problems(problems[str(bag)]), problems
     offline = _offline(["ct"], mode)["ct"]
-    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
-        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+    _assert_parity(rows[0], offline)
 
 
 def test_streamed_reference_costs_what_offline_says(bags, exact_bags):
@@ -228,6 +226,21 @@ def test_bag_metadata_describes_the_desired_stream(bags):
     assert stream.n_samples == read_bag(path)["/desired_joint_states"].count
 
 
+def _ct_offline(**kw):
+    """The offline runner's CT trial 0 matching the graph runs here (M01, seed 3, 1 kHz, hermite)."""
+    spec = ExperimentSpec(
+        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
+        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
+        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, **kw)
+    return run_experiment(spec).rows[0]
+
+
+def _assert_parity(row, offline):
+    """A bag's row has the offline row's metrics to 1e-6 deg (and N m)."""
+    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
+        assert row[k] == pytest.approx(offline[k], abs=1e-6), k
+
+
 def test_parity_with_offline_runner_delay_noise_saturation(tmp_path):
     """Disturbances as node parameters (issue #12): an actuator delay of 1 period, sensor noise and
     a torque limit in the graph's controller give the offline runner's metrics for the same
@@ -240,18 +253,12 @@ def test_parity_with_offline_runner_delay_noise_saturation(tmp_path):
                    "--velocity-noise-sd", "0.02", "--noise-seed", "5", "--torque-limit", *map(str, limit))["ct"]
     rows, _, problems = analyze_bags([bag])
     assert len(rows) == 1 and not _problems(problems[str(bag)]), problems
-    spec = ExperimentSpec(
-        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
-        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
-        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0,
-        disturbances=Disturbances(delay_periods=1, position_noise_sd_rad=0.002, velocity_noise_sd_rad_s=0.02,
-                                  noise_seed=5),
-        gains=Gains(Gains.default().kp, Gains.default().kd, limit, source="test"))
-    offline = run_experiment(spec).rows[0]
+    offline = _ct_offline(disturbances=Disturbances(delay_periods=1, position_noise_sd_rad=0.002,
+                                                    velocity_noise_sd_rad_s=0.02, noise_seed=5),
+                          gains=Gains(Gains.default().kp, Gains.default().kd, limit, source="test"))
     undisturbed = _offline(["ct"], ReferenceMode.HERMITE)["ct"]
     assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-3   # the disturbances do act
-    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
-        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+    _assert_parity(rows[0], offline)
 
 
 def test_parity_with_offline_runner_velocity_estimate(tmp_path):
@@ -267,16 +274,10 @@ def test_parity_with_offline_runner_velocity_estimate(tmp_path):
     dist = Disturbances(position_noise_sd_rad=0.002, noise_seed=5, velocity_estimate=True,
                         velocity_estimate_cutoff_hz=30.0)
     assert rows[0].reading.disturbances == dist
-    spec = ExperimentSpec(
-        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
-        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
-        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, disturbances=dist)
-    offline = run_experiment(spec).rows[0]
-    noise_only = run_experiment(replace(spec, disturbances=Disturbances(position_noise_sd_rad=0.002,
-                                                                        noise_seed=5))).rows[0]
+    offline = _ct_offline(disturbances=dist)
+    noise_only = _ct_offline(disturbances=Disturbances(position_noise_sd_rad=0.002, noise_seed=5))
     assert abs(offline["rmse_deg"] - noise_only["rmse_deg"]) > 1e-3   # the estimate does act
-    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
-        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+    _assert_parity(rows[0], offline)
 
 
 def test_parity_with_offline_runner_model_mismatch(tmp_path):
@@ -291,15 +292,10 @@ def test_parity_with_offline_runner_model_mismatch(tmp_path):
     assert len(rows) == 1 and not _problems(problems[str(bag)]), problems
     mm = ModelMismatch(length_scale=(1.05, 1.0, 1.0), random_percent=20.0, seed=1)
     assert rows[0].reading.model_mismatch == mm
-    spec = ExperimentSpec(
-        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
-        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
-        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, model_mismatch=mm)
-    offline = run_experiment(spec).rows[0]
+    offline = _ct_offline(model_mismatch=mm)
     undisturbed = _offline(["ct"], ReferenceMode.HERMITE)["ct"]
     assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-2   # the mismatch does act
-    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
-        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+    _assert_parity(rows[0], offline)
 
 
 def test_parity_with_offline_runner_actuator_bandwidth_and_armature(tmp_path):
@@ -314,12 +310,7 @@ def test_parity_with_offline_runner_actuator_bandwidth_and_armature(tmp_path):
     actuator = Disturbances(torque_bandwidth_hz=12.0, armature_kg_m2=drive_armature("geared_24"))
     assert rows[0].reading.disturbances == actuator
     assert rows[0].reading.reference_mode is ReferenceMode.HERMITE
-    spec = ExperimentSpec(
-        conditions=(Condition("M01", ExoModel.from_subject("M01"), default_reference(SPEED)),),
-        controllers=("ct",), trials=1, seed=3, modes=(SimSettings("sampled", 1000.0),),
-        reference_mode=ReferenceMode.HERMITE, reference_rate_hz=100.0, disturbances=actuator)
-    offline = run_experiment(spec).rows[0]
+    offline = _ct_offline(disturbances=actuator)
     undisturbed = _offline(["ct"], ReferenceMode.HERMITE)["ct"]
     assert abs(offline["rmse_deg"] - undisturbed["rmse_deg"]) > 1e-3   # the actuator does act
-    for k in ["rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm", *[f"rmse_{j}_deg" for j in JOINT_NAMES]]:
-        assert rows[0][k] == pytest.approx(offline[k], abs=1e-6), k
+    _assert_parity(rows[0], offline)
