@@ -140,8 +140,20 @@ class VelocityEstimate:
         self._v = None
 
     def update(self, q, qd_true) -> np.ndarray:
-        """The estimate at this control update from the measured angles ``q`` (rad); ``qd_true``
-        (rad/s) is used at the first update only. Returns the rate the law sees, rad/s."""
+        """The estimate at the next control update.
+
+        Parameters
+        ----------
+        q : array_like, (6,) or (N, 6)
+            The measured (noisy) joint angles of this update, rad.
+        qd_true : array_like, same shape
+            The true (or measured) rate, rad/s: used at the first update only.
+
+        Returns
+        -------
+        ndarray, same shape
+            The rate the law sees, rad/s.
+        """
         q = np.array(q, dtype=float)
         if self._q is None:
             v = np.array(qd_true, dtype=float)
