@@ -318,9 +318,10 @@ class ExperimentResult:
     simulated_s: float = 0.0
 
 
-def controller_reference(spec: ExperimentSpec, duration: float):
+def controller_reference(spec: ExperimentSpec, duration: float, trials: int | None = None):
     """What the law sees: None (the exact reference) or a :class:`StreamedReference` over every
-    row, sampled from each condition's reference at ``spec.reference_rate_hz``."""
+    row (``trials`` rows per condition, default ``spec.trials``), sampled from each condition's
+    reference at ``spec.reference_rate_hz``."""
     if not spec.reference_mode.sampled:
         return None
     per = [sample_reference(c.reference, spec.reference_rate_hz, duration) for c in spec.conditions]
@@ -328,30 +329,42 @@ def controller_reference(spec: ExperimentSpec, duration: float):
 
     samples = Samples(per[0].t, np.stack([s.q for s in per], 1), np.stack([s.qd for s in per], 1),
                       np.stack([s.qdd for s in per], 1))
-    index = np.repeat(np.arange(len(spec.conditions)), spec.trials)
+    index = np.repeat(np.arange(len(spec.conditions)), spec.trials if trials is None else trials)
     return StreamedReference(samples, spec.reference_mode, index)
 
 
-def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | None = None
-                   ) -> ExperimentResult:
-    """Run every law and mode of ``spec``; each (law, mode) is one batch over all trials."""
+def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | None = None,
+                   trials: range | None = None) -> ExperimentResult:
+    """Run every law and mode of ``spec``; each (law, mode) is one batch over all trials.
+
+    Parameters
+    ----------
+    spec : ExperimentSpec
+    progress : callable(fraction), optional
+    trials : range, optional
+        Only these trials (indices in ``0..spec.trials - 1``, step 1) of every condition, e.g. a
+        chunk of a sweep's point. Each trial's offsets and sensor noise are drawn from its own
+        (condition, trial index), so its row is the one the whole run gives (the row's ``trial``
+        is the index in the whole run); default every trial.
+    """
     import time
 
     t_start = time.perf_counter()
     conds = spec.conditions
-    n = spec.trials
+    trials = spec_trials(spec, trials)
+    n = len(trials)
     counts = [n] * len(conds)
     plant = LegDynamics.stack([c.plant for c in conds], counts)
     controller = LegDynamics.stack([spec.model_mismatch.controller_model(c.controller_model or c.plant)
                                     for c in conds], counts)
     refs = RowReferences([c.reference for c in conds], counts)
     pelvis = RowPelvis([c.reference for c in conds], counts) if spec.pelvis == "prescribed" else None
-    offsets = np.concatenate([spec.offsets_deg(i) for i in range(len(conds))])
+    offsets = np.concatenate([spec.offsets_deg(i)[trials.start:trials.stop] for i in range(len(conds))])
     q0, qd0, _ = refs(0.0)
     qa0 = q0 + clinical_rate_to_model(offsets)
     duration = max(c.period for c in conds)
-    ctrl_ref = controller_reference(spec, duration)
-    row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in range(n)])
+    ctrl_ref = controller_reference(spec, duration, n)
+    row_seeds = np.array([(ci, i) for ci in range(len(conds)) for i in trials])
     jobs = [(law, mode) for mode in spec.modes for law in spec.controllers]
     rows: list[TrialRow] = []
     traces = {}
@@ -378,13 +391,13 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
                                     spec=MetricSpec(window), tau_feedback=res.tau_fb[sl, :k],
                                     tau_feedforward=res.tau_ff[sl, :k])
                 reading = spec.reading(window)
-                for i in range(n):
+                for i, trial in enumerate(trials):
                     rows.append(TrialRow(
                         condition=cond.label, subject=cond.subject, trajectory=cond.trajectory,
                         speed_m_s=cond.speed_m_s, period_s=cond.period, controller=law_name,
                         mode=mode.label, hold=mode.mode,
                         control_rate_hz=mode.control_rate_hz if mode.mode == "sampled" else None,
-                        trial=i, seed=spec.seed,
+                        trial=trial, seed=spec.seed,
                         offsets_deg=tuple(float(x) for x in offsets[ci * n + i]),
                         diverged=bool(died[i]),
                         diverged_at_s=float(res.diverged_at_s[ci * n + i]) if died[i] else None,
@@ -397,6 +410,17 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     rows = paired_improvements(rows)
     return ExperimentResult(spec=spec, rows=rows, traces=traces,
                             wall_time_s=time.perf_counter() - t_start, simulated_s=simulated)
+
+
+def spec_trials(spec: ExperimentSpec, trials: range | None = None) -> range:
+    """``trials`` checked against ``spec`` (a non-empty step-1 range within 0..spec.trials - 1),
+    or every trial of ``spec``."""
+    if trials is None:
+        return range(spec.trials)
+    if (not isinstance(trials, range) or trials.step != 1 or not 0 <= trials.start < trials.stop
+            or trials.stop > spec.trials):
+        raise ParameterError(f"trials: expected a range of step 1 within 0..{spec.trials - 1}, got {trials!r}")
+    return trials
 
 
 def paired_improvements(rows: Sequence[TrialRow]) -> list[TrialRow]:

@@ -56,14 +56,19 @@ def steady_state_mask(t, period: float, fraction: float = SSE_FRACTION) -> np.nd
 
 
 def steady_state_error(error_deg, t, period: float, fraction: float = SSE_FRACTION) -> np.ndarray:
-    """mean |e| over all joints and the final ``fraction`` of the cycle, deg, shape (...)."""
+    """mean |e| over all joints and the final ``fraction`` of the cycle, deg, shape (...).
+
+    Each trial's mean is one reduction over its own contiguous samples, so its value does not
+    depend on which other trials share the batch (a sweep's chunk gives the whole run's numbers).
+    """
     e = _check(error_deg, "error_deg")
     mask = steady_state_mask(t, period, fraction)
     if mask.shape != e.shape[-2:-1]:
         raise ShapeError(f"t: expected {e.shape[-2]} sample times, got shape {mask.shape}")
     if not mask.any():  # a partial cycle that ends before its final 10 %: undefined, not a warning
         return np.full(e.shape[:-2], np.nan)
-    return np.mean(np.abs(e[..., mask, :]), axis=(-2, -1))
+    window = np.abs(e[..., mask, :])
+    return np.mean(window.reshape(*window.shape[:-2], -1), axis=-1)
 
 
 def torque_rms_per_joint(tau) -> np.ndarray:
