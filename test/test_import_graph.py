@@ -213,6 +213,8 @@ PYTHON_LIBS: dict[str, tuple[str, str | None]] = {
     "zstandard": ("zstandard", None),
     "lz4": ("lz4", None),
     "rosbags": ("rosbags", None),
+    "dask": ("dask", None),
+    "distributed": ("distributed", None),
 }
 # ROS 2 packages: exec_depend only (not pip-installable). Message packages may also be needed
 # without an import (type names, share/<pkg>/msg files), so package.xml may list more of them.

@@ -42,7 +42,7 @@ def test_grid_sweep_table_figures_and_rows_equal_the_runner(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["--sweep", str(f), "--out", str(out), "--progress", "off"]) == 0
     msg = capsys.readouterr().out
-    assert "4 points (0 resumed, 4 run)" in msg
+    assert "4 points (0 resumed, 4 run; chunks: 0 resumed, 4 run)" in msg   # on a local Dask cluster (default)
     t = pq.read_table(out / "results.parquet").to_pydict()
     assert len(t["point"]) == 4 * 1 * 2 * 2              # points x conditions x laws x trials
     assert sorted(set(t["factor_delay_periods"])) == [0, 1]
@@ -71,13 +71,13 @@ def test_points_are_written_as_they_complete_and_a_rerun_resumes(tmp_path, capsy
     out = tmp_path / "out"
     spec = sweep.load_sweep(f)
     first = sweep.run_sweep(spec, out, figures=False)
-    assert first["ran"] == 4 and len(list((out / "points").glob("point_*.parquet"))) == 4
+    assert first.ran == 4 and len(list((out / "points").glob("point_*.parquet"))) == 4
     before = pq.read_table(out / "results.parquet")
     # a sweep killed after three points: the fourth file is missing, the rest are kept
     (out / "points" / "point_0002.parquet").unlink()
     (out / "results.parquet").unlink()
     again = sweep.run_sweep(spec, out, figures=False)
-    assert (again["resumed"], again["ran"]) == (3, 1)
+    assert (again.resumed, again.ran) == (3, 1)
     assert pq.read_table(out / "results.parquet").equals(before)
     # another sweep into the same folder is refused (not mixed)
     other = write(tmp_path, TINY.replace("trials: 2", "trials: 3"), "other.yaml")
@@ -110,7 +110,7 @@ def test_random_design_is_seeded_and_within_its_ranges(tmp_path):
         assert lv["control_rate_hz"] in (500.0, 1000.0, 2000.0)
     out = tmp_path / "out"
     res = sweep.run_sweep(a, out, figures=True)
-    assert res["rows"] == 6
+    assert res.rows == 6
     assert (out / "sweep_position_noise_sd_rad.png").exists()
 
 

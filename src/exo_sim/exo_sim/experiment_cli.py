@@ -54,6 +54,7 @@ from .mismatch import ModelMismatch
 from .experiment import Condition, ExperimentSpec, run_experiment, summarize
 from .protocol import MetricWindow
 from .simulate import SimSettings
+from .sweep_dask import DEFAULT_CHUNK_TRIALS, WorkerKind, parse_scheduler_address
 from .trajectories import _one_line, load_trajectory
 
 DEFAULT_OUT = Path("out/experiment")
@@ -75,6 +76,34 @@ def _arg(parse):
             raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[-1]) from None
     convert.__name__ = getattr(parse, "__name__", "value")
     return convert
+
+
+def _count(name: str):
+    """A parser of a whole number >= 1 for option ``name`` (``expected X, got Y``)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            v = 0
+        if v < 1:
+            raise ParameterError(f"{name}: expected an integer >= 1, got {text!r}")
+        return v
+    parse.__name__ = name.lstrip("-")
+    return parse
+
+
+def _seconds(name: str):
+    """A parser of a duration in (0, 600] s for option ``name``."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not 0 < v <= 600:
+            raise ParameterError(f"{name}: expected seconds in (0, 600], got {text!r}")
+        return v
+    parse.__name__ = name.lstrip("-")
+    return parse
 
 
 def _rate(text: str) -> float:
@@ -193,7 +222,23 @@ def _parser() -> argparse.ArgumentParser:
                    help="run the sweep of FILE (grid or random design over disturbance levels, laws, "
                         "subjects, trials; exo_sim.sweep, example config/sweep_example.yaml) into --out "
                         "(default out/sweep): results.parquet, summary.csv, sweep_<factor>.png; a rerun "
-                        "into the same folder resumes")
+                        "into the same folder resumes. Runs on Dask: a local cluster started here, "
+                        "or --scheduler; --serial for the reference path")
+    g = p.add_argument_group("sweeps on Dask (exo_sim.sweep_dask)")
+    g.add_argument("--scheduler", type=_arg(parse_scheduler_address), metavar="tcp://HOST:PORT",
+                   help="an existing Dask scheduler to run the chunks on (its workers need this project "
+                        "installed); default: a local cluster started by this command")
+    g.add_argument("--workers", type=_arg(_count("--workers")), metavar="N",
+                   help="workers of the local cluster (default: one per core)")
+    g.add_argument("--worker-kind", choices=[k.value for k in WorkerKind], default=WorkerKind.PROCESSES.value,
+                   help="the local cluster's workers: processes of one thread (default) or threads of this process")
+    g.add_argument("--chunk-trials", type=_arg(_count("--chunk-trials")), default=DEFAULT_CHUNK_TRIALS,
+                   metavar="N", help=f"trials of every condition and law of a point per task "
+                                     f"(default {DEFAULT_CHUNK_TRIALS})")
+    g.add_argument("--connect-timeout", type=_arg(_seconds("--connect-timeout")), default=10.0, metavar="S",
+                   help="how long to wait for the scheduler or the local cluster, s (default 10)")
+    g.add_argument("--serial", action="store_true",
+                   help="run the points one after another in this process, without Dask (the reference path)")
     p.add_argument("--audit", action="store_true",
                    help="run the fidelity audit of the readings above (writes fidelity.md and "
                         "fidelity.json into --out; default trajectories: normative)")
@@ -415,6 +460,13 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.sweep is not None:
         return _main_sweep(args, "--out" in argv)
+    sweep_only = [o for o, given in (("--scheduler", args.scheduler is not None), ("--workers", args.workers is not None),
+                                     ("--serial", args.serial), ("--chunk-trials", "--chunk-trials" in argv))
+                  if given]
+    if sweep_only:
+        print(f"exo-experiment: error: {sweep_only[0]}: expected only with --sweep FILE.yaml, got it without "
+              f"(see --help)", file=sys.stderr)
+        return 2
     try:
         out = check_output_dir(args.out)  # before the study: a bad --out loses no results
         enabled = args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty())
@@ -454,7 +506,17 @@ def _main_sweep(args, out_given: bool) -> int:
     """``--sweep FILE``: the whole file checked first, then the points (each written when done)."""
     from . import sweep
 
+    from . import sweep_dask
+
     try:
+        cluster_options_given = [o for o, v in (("--scheduler", args.scheduler), ("--workers", args.workers))
+                                 if v is not None]
+        if args.serial and cluster_options_given:
+            raise ParameterError(f"--serial: expected no cluster options (the serial path runs in this "
+                                 f"process), got {' and '.join(cluster_options_given)}")
+        if args.scheduler is not None and args.workers is not None:
+            raise ParameterError(f"--workers: expected no --workers with --scheduler (the cluster has its "
+                                 f"own workers), got --workers {args.workers}")
         spec = sweep.load_sweep(args.sweep)
         out = check_output_dir(args.out if out_given else Path("out/sweep"))
         if args.threads is not None:
@@ -464,13 +526,33 @@ def _main_sweep(args, out_given: bool) -> int:
         enabled = args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty())
         t0 = time.perf_counter()
         log = (lambda msg: print(msg, file=sys.stderr)) if not enabled else None
-        done = sweep.run_sweep(spec, out, figures=not args.no_figures, progress=Progress(enabled), log=log)
+        if args.serial:
+            done = sweep.run_sweep(spec, out, figures=not args.no_figures, progress=Progress(enabled), log=log)
+        else:
+            options = sweep_dask.ClusterOptions(
+                scheduler=args.scheduler, workers=args.workers or sweep_dask.ClusterOptions().workers,
+                kind=WorkerKind(args.worker_kind), connect_timeout_s=args.connect_timeout,
+                kernel_threads=args.threads or 1)
+            bar = Progress(enabled)
+
+            def on_event(event) -> None:
+                if isinstance(event, sweep_dask.ChunkWritten):
+                    bar(event.done / event.total)
+                    if log:
+                        log(f"{event.chunk.label}: {event.rows} rows written ({event.done}/{event.total})")
+
+            with sweep_dask.open_client(options) as client:  # connected (bounded) before any simulation
+                if log:
+                    log(f"sweep {args.sweep}: on {options.label}, chunks of {args.chunk_trials} trials")
+                done = sweep_dask.run_sweep_dask(spec, out, client, args.chunk_trials, figures=not args.no_figures,
+                                                 kernel_threads=options.kernel_threads, on_event=on_event)
     except ExoError as exc:
         print(f"exo-experiment: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    print(f"sweep {args.sweep}: {done['points']} points ({done['resumed']} resumed, {done['ran']} run), "
-          f"{done['rows']} trial rows in {time.perf_counter() - t0:.1f} s; wrote {out}/results.parquet, "
-          f"summary.csv and {len(done['files']) - 2} figures")
+    chunks = "" if args.serial else f"; chunks: {done.chunks_resumed} resumed, {done.chunks_ran} run"
+    print(f"sweep {args.sweep}: {done.points} points ({done.resumed} resumed, {done.ran} run{chunks}), "
+          f"{done.rows} trial rows in {time.perf_counter() - t0:.1f} s; wrote {out}/results.parquet, "
+          f"summary.csv and {len(done.files) - 2} figures")
     return 0
 
 if __name__ == "__main__":  # pragma: no cover

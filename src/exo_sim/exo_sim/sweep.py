@@ -42,6 +42,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -381,17 +382,86 @@ def _table(rows: list[dict]):
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
 
-def run_sweep(spec: SweepSpec, out: Path, figures: bool = True,
-              progress: Callable[[float], None] | None = None,
-              log: Callable[[str], None] | None = None) -> dict:
-    """Run every point not yet in ``out`` (resume), write each as it completes, then the table,
-    the summary and the figures. Returns counts and paths."""
-    import pyarrow as pa
+@dataclass(frozen=True, order=True)
+class Chunk:
+    """One task of a sweep: trials ``start`` .. ``stop - 1`` of every condition and law of a point.
+
+    Its rows are the whole point's rows of those trials (:func:`exo_sim.experiment.run_experiment`
+    with ``trials=``: offsets and sensor noise are seeded per (condition, trial)), so a point's
+    chunks, put back in the runner's row order (:func:`point_table`), are the point.
+    """
+
+    point: int
+    start: int
+    stop: int
+
+    @property
+    def trials(self) -> range:
+        return range(self.start, self.stop)
+
+    @property
+    def file_name(self) -> str:
+        """``point_NNNN_trials_SSSSS-EEEEE.parquet`` (trials [S, E))."""
+        return f"point_{self.point:04d}_trials_{self.start:05d}-{self.stop:05d}.parquet"
+
+    @classmethod
+    def from_file_name(cls, name: str) -> "Chunk | None":
+        m = _CHUNK_FILE.fullmatch(name)
+        return None if m is None else cls(int(m[1]), int(m[2]), int(m[3]))
+
+    @property
+    def label(self) -> str:
+        return f"point {self.point} trials {self.start}-{self.stop - 1}"
+
+
+_CHUNK_FILE = re.compile(r"point_(\d{4})_trials_(\d{5})-(\d{5})\.parquet")
+#: Where the serial path writes whole points and the chunked path writes chunks, below ``--out``.
+POINTS_DIR, CHUNKS_DIR = "points", "chunks"
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What a sweep did: counts (points, and chunks for the chunked path) and the files written.
+
+    Attributes
+    ----------
+    points : int
+        Points of the design.
+    resumed, ran : int
+        Points already complete in ``--out`` / points this run completed (a point whose chunks
+        were partly there counts as ran).
+    rows : int
+        Rows of ``results.parquet`` (one per trial, condition and law).
+    files : list of Path
+        ``results.parquet``, ``summary.csv``, then the figures.
+    chunks_resumed, chunks_ran : int
+        Chunks found in ``--out`` / computed by this run (0 on the serial path).
+    """
+
+    points: int
+    resumed: int
+    ran: int
+    rows: int
+    files: list
+    chunks_resumed: int = 0
+    chunks_ran: int = 0
+
+
+def write_table_atomic(table, path: Path) -> Path:
+    """Write a Parquet file that appears whole or not at all (a temporary file, then a rename)."""
     import pyarrow.parquet as pq
 
+    tmp = path.with_name(path.name + ".tmp")
+    pq.write_table(table, tmp)
+    tmp.replace(path)
+    return path
+
+
+def prepare_out(spec: SweepSpec, out: Path) -> Path:
+    """``out`` made ready for ``spec``: new, or holding this very sweep (to resume); writes
+    ``sweep.json``. Another sweep's folder raises :class:`SweepFileError`."""
     out = Path(out)
-    pts_dir = out / "points"
-    pts_dir.mkdir(parents=True, exist_ok=True)
+    (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
     meta = out / "sweep.json"
     if meta.exists():
         try:
@@ -404,31 +474,120 @@ def run_sweep(spec: SweepSpec, out: Path, figures: bool = True,
                                  f"({old.get('file', '?')})")
     meta.write_text(json.dumps({"file": spec.path, "digest": spec.digest, "design": spec.design.value,
                                 "points": [dict(p.levels) for p in spec.points]}, default=str, indent=1))
+    return out
+
+
+def run_sweep(spec: SweepSpec, out: Path, figures: bool = True,
+              progress: Callable[[float], None] | None = None,
+              log: Callable[[str], None] | None = None) -> SweepRun:
+    """The serial path (the reference): every point not yet in ``out`` (resume), one after
+    another in this process, each written as it completes (``points/point_NNNN.parquet``), then
+    the table, the summary and the figures (:func:`finish_sweep`)."""
+    out = prepare_out(spec, out)
+    pending = chunk_plan(spec, out, spec.trials)  # a point whose chunks are all there is done too
     done = ran = 0
     for k, p in enumerate(spec.points):
-        path = pts_dir / f"point_{p.index:04d}.parquet"
-        if path.exists():
+        path = out / POINTS_DIR / f"point_{p.index:04d}.parquet"
+        if not pending[p.index]:
             done += 1
         else:
             result = run_experiment(point_spec(spec, p))
-            tmp = path.with_suffix(".tmp")
-            pq.write_table(_table(point_rows(spec, p, result)), tmp)
-            tmp.replace(path)  # a point's file appears whole or not at all
+            write_table_atomic(_table(point_rows(spec, p, result)), path)
             ran += 1
             if log:
                 log(f"point {p.index + 1}/{len(spec.points)} {dict(p.levels)}: {len(result.rows)} trials in "
                     f"{result.wall_time_s:.1f} s")
         if progress:
             progress((k + 1) / len(spec.points))
-    tables = [pq.read_table(pts_dir / f"point_{p.index:04d}.parquet") for p in spec.points]
-    table = pa.concat_tables(tables, promote_options="permissive")
+    rows, files = finish_sweep(spec, out, figures)
+    return SweepRun(len(spec.points), done, ran, rows, files)
+
+
+def existing_chunks(spec: SweepSpec, out: Path) -> dict[int, list[Chunk]]:
+    """Point index -> the chunk files in ``out/chunks`` (sorted by trial), checked: within the
+    point's trials and not overlapping (:class:`SweepFileError` otherwise)."""
+    found: dict[int, list[Chunk]] = {p.index: [] for p in spec.points}
+    folder = Path(out) / CHUNKS_DIR
+    for f in sorted(folder.glob("*.parquet")) if folder.is_dir() else ():
+        c = Chunk.from_file_name(f.name)
+        if c is None or c.point not in found or not 0 <= c.start < c.stop <= spec.trials:
+            raise SweepFileError(f"{spec.path}: --out: expected chunk files point_NNNN_trials_S-E.parquet of "
+                                 f"this sweep's {len(spec.points)} points and {spec.trials} trials in {folder}, "
+                                 f"got {f.name!r}")
+        found[c.point].append(c)
+    for chunks in found.values():
+        chunks.sort()
+        for a, b in zip(chunks, chunks[1:]):
+            if b.start < a.stop:
+                raise SweepFileError(f"{spec.path}: --out: expected chunks of disjoint trials, got "
+                                     f"{a.file_name} and {b.file_name} in {folder}")
+    return found
+
+
+def chunk_plan(spec: SweepSpec, out: Path, chunk_trials: int) -> dict[int, list[Chunk]]:
+    """Point index -> the chunks still to compute: none for a point whose file exists
+    (``points/``), else the trials no chunk file covers, cut into chunks of at most
+    ``chunk_trials`` trials (so a resume with another chunk size computes only what is missing)."""
+    if isinstance(chunk_trials, bool) or not isinstance(chunk_trials, int) or chunk_trials < 1:
+        raise SweepFileError(f"--chunk-trials: expected an integer >= 1, got {chunk_trials!r}")
+    have = existing_chunks(spec, out)
+    plan: dict[int, list[Chunk]] = {}
+    for p in spec.points:
+        plan[p.index] = []
+        if (Path(out) / POINTS_DIR / f"point_{p.index:04d}.parquet").exists():
+            continue
+        edges = [(0, 0)] + [(c.start, c.stop) for c in have[p.index]] + [(spec.trials, spec.trials)]
+        for (_, gap_lo), (gap_hi, _) in zip(edges, edges[1:]):
+            plan[p.index] += [Chunk(p.index, a, min(a + chunk_trials, gap_hi))
+                              for a in range(gap_lo, gap_hi, chunk_trials)]
+    return plan
+
+
+def run_chunk(spec: SweepSpec, chunk: Chunk):
+    """The rows of one chunk as a pyarrow Table (the point's columns, trials ``chunk.trials``)."""
+    point = spec.points[chunk.point]
+    result = run_experiment(point_spec(spec, point), trials=chunk.trials)
+    return _table(point_rows(spec, point, result))
+
+
+def point_table(spec: SweepSpec, out: Path, point: Point):
+    """One point's rows in the serial runner's order: its ``points/`` file, or its chunks put
+    back in that order (law, condition, trial: :func:`exo_sim.experiment.run_experiment`)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    whole = Path(out) / POINTS_DIR / f"point_{point.index:04d}.parquet"
+    if whole.exists():
+        return pq.read_table(whole)
+    chunks = existing_chunks(spec, out)[point.index]
+    covered = sum(c.stop - c.start for c in chunks)
+    if covered != spec.trials:
+        raise SweepFileError(f"{spec.path}: --out: expected every trial of point {point.index} in "
+                             f"{Path(out) / CHUNKS_DIR}, got {covered} of {spec.trials}")
+    table = pa.concat_tables([pq.read_table(Path(out) / CHUNKS_DIR / c.file_name) for c in chunks],
+                             promote_options="permissive")
+    cols = table.select(["controller", "condition", "trial"]).to_pydict()
+    law_rank = {law: i for i, law in enumerate(spec.controllers)}
+    cond_rank = {c: i for i, c in enumerate(dict.fromkeys(cols["condition"]))}
+    order = np.lexsort((np.asarray(cols["trial"]), [cond_rank[c] for c in cols["condition"]],
+                        [law_rank[c] for c in cols["controller"]]))
+    return table.take(pa.array(order))
+
+
+def finish_sweep(spec: SweepSpec, out: Path, figures: bool = True) -> tuple[int, list[Path]]:
+    """``results.parquet`` (every point in design order), ``summary.csv`` and the figures from
+    what ``out`` holds; returns (rows, files)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.concat_tables([point_table(spec, out, p) for p in spec.points], promote_options="permissive")
     pq.write_table(table, out / "results.parquet")
     summary = summarize_table(table, spec)
     _write_summary_csv(summary, out / "summary.csv")
     files = [out / "results.parquet", out / "summary.csv"]
     if figures:
         files += figures_by_factor(summary, spec, out)
-    return {"points": len(spec.points), "resumed": done, "ran": ran, "rows": table.num_rows, "files": files}
+    return table.num_rows, files
 
 
 def summarize_table(table, spec: SweepSpec) -> list[dict]:
