@@ -1,4 +1,4 @@
-"""Sweeps on Dask (issue #12 item 5): chunks of trials on a local cluster of 2 worker processes.
+"""Sweeps on Dask (issue #12 item 5): chunks of trials on local clusters of 2 workers (processes, threads).
 
 Shown: a chunk's rows are the serial runner's rows of those trials; the table of a sweep run in
 chunks on the cluster (and through ``--scheduler`` on an existing one) is the serial path's table
@@ -29,8 +29,8 @@ import pytest
 from exo_sim import sweep
 from exo_sim.experiment import run_experiment
 from exo_sim.experiment_cli import main
-from exo_sim.sweep_dask import (ChunkStarted, ChunkWritten, ClusterOptions, SweepClusterError, open_client,
-                                parse_scheduler_address, run_sweep_dask)
+from exo_sim.sweep_dask import (ChunkStarted, ChunkWritten, ClusterOptions, SweepClusterError, WorkerKind,
+                                open_client, parse_scheduler_address, run_sweep_dask)
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -81,7 +81,7 @@ def _same_results(a: Path, b: Path) -> None:
 @pytest.fixture(scope="module")
 def client():
     """A local cluster of 2 worker processes (one thread each), closed with its workers after."""
-    with open_client(ClusterOptions(workers=2)) as c:
+    with open_client(ClusterOptions(workers=2, kind=WorkerKind.PROCESSES)) as c:
         yield c
 
 
@@ -105,11 +105,17 @@ def test_a_chunk_is_the_serial_runners_rows_of_its_trials(small):
         assert {k: v for k, v in a.items() if k in b} == b   # the point's columns, identical values
 
 
-def test_the_cluster_table_is_the_serial_table_exactly(small, client, tmp_path):
+@pytest.mark.parametrize("kind", list(WorkerKind))
+def test_the_cluster_table_is_the_serial_table_exactly(small, client, tmp_path, kind):
     f, serial = small
     spec = sweep.load_sweep(f)
     events = []
-    run = run_sweep_dask(spec, tmp_path / "dask", client, chunk_trials=2, figures=False, on_event=events.append)
+    if kind is WorkerKind.PROCESSES:
+        run = run_sweep_dask(spec, tmp_path / "dask", client, chunk_trials=2, figures=False, on_event=events.append)
+    else:  # the default: 2 worker threads of this process
+        with open_client(ClusterOptions(workers=2)) as threads:
+            run = run_sweep_dask(spec, tmp_path / "dask", threads, chunk_trials=2, figures=False,
+                                 on_event=events.append)
     written = [e.chunk for e in events if isinstance(e, ChunkWritten)]
     assert (run.chunks_ran, run.chunks_resumed, run.rows) == (6, 0, 2 * 2 * 2 * 5)
     assert sorted(written) == [sweep.Chunk(p, a, b) for p in (0, 1) for a, b in ((0, 2), (2, 4), (4, 5))]
@@ -150,7 +156,8 @@ def test_a_killed_client_leaves_its_chunks_and_a_rerun_computes_only_the_missing
     out = tmp_path / "resumed"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "exo_sim.experiment_cli", "--sweep", str(f), "--out", str(out),
-                             "--workers", "1", "--chunk-trials", "1", "--no-figures", "--progress", "off"],
+                             "--workers", "1", "--worker-kind", "processes", "--chunk-trials", "1",
+                             "--no-figures", "--progress", "off"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     family: list[psutil.Process] = []
     try:
@@ -200,7 +207,7 @@ def test_a_worker_killed_mid_sweep_loses_only_its_chunk(tmp_path):
                 killed.update(chunk=e.chunk, pid=e.pid)
                 os.kill(e.pid, signal.SIGKILL)
 
-    with open_client(ClusterOptions(workers=2)) as c:
+    with open_client(ClusterOptions(workers=2, kind=WorkerKind.PROCESSES)) as c:
         run = run_sweep_dask(spec, tmp_path / "dask", c, chunk_trials=24, figures=False, on_event=on_event)
     assert killed, "no worker was killed"
     assert not psutil.pid_exists(killed["pid"]) or psutil.Process(killed["pid"]).status() == psutil.STATUS_ZOMBIE

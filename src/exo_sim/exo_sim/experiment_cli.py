@@ -230,8 +230,9 @@ def _parser() -> argparse.ArgumentParser:
                         "installed); default: a local cluster started by this command")
     g.add_argument("--workers", type=_arg(_count("--workers")), metavar="N",
                    help="workers of the local cluster (default: one per core)")
-    g.add_argument("--worker-kind", choices=[k.value for k in WorkerKind], default=WorkerKind.PROCESSES.value,
-                   help="the local cluster's workers: processes of one thread (default) or threads of this process")
+    g.add_argument("--worker-kind", choices=[k.value for k in WorkerKind], default=WorkerKind.THREADS.value,
+                   help="the local cluster's workers: threads of this process (default, the faster here) or "
+                        "processes of one thread each (a killed one loses only its chunk)")
     g.add_argument("--chunk-trials", type=_arg(_count("--chunk-trials")), default=DEFAULT_CHUNK_TRIALS,
                    metavar="N", help=f"trials of every condition and law of a point per task "
                                      f"(default {DEFAULT_CHUNK_TRIALS})")

@@ -12,10 +12,17 @@ final table is the serial path's (:func:`exo_sim.sweep.run_sweep`): the same row
 order (tested).
 
 The cluster (:class:`ClusterOptions`) is either a local one the command starts itself
-(``LocalCluster``: ``--workers`` worker processes of one thread each, no dashboard, closed at the
-end) or an existing one (``--scheduler tcp://HOST:PORT``), whose workers must have this project
-installed (they import :mod:`exo_sim`). The connection is made, with a bounded timeout, before
-any simulation.
+(``LocalCluster``, no dashboard, closed at the end: ``--workers`` workers of one thread each, by
+default threads of this process, the in-process cluster; ``--worker-kind processes`` for separate
+worker processes, the only kind where killing a worker is survivable) or an existing one
+(``--scheduler tcp://HOST:PORT``), whose workers must have this project installed (they import
+:mod:`exo_sim`). The connection is made, with a bounded timeout, before any simulation.
+
+Why threads by default (``bench/bench_sweep_dask.py``, 2-core VM, loaded by other jobs, same run):
+the compiled kernel releases the GIL (``nogil``), so two worker threads, each running the kernel
+on one thread, reach 0.97-1.04 x the serial path's throughput (which runs the kernel on both
+cores), while two worker processes reach 0.79-0.83 x (their results travel through the
+scheduler, and each process holds its own copy of the conditions and kernel).
 """
 
 from __future__ import annotations
@@ -35,8 +42,9 @@ from .sweep import CHUNKS_DIR, Chunk, SweepRun, SweepSpec, chunk_plan, existing_
 
 #: The topic on which a worker reports that it started a chunk (``Worker.log_event``).
 STARTED_TOPIC = "exo-sweep-chunk-started"
-#: Default trials per chunk: a few tenths of a second of compiled work per task on this VM.
-DEFAULT_CHUNK_TRIALS = 10
+#: Default trials per chunk (of every condition and law of a point): tenths of a second of compiled
+#: work per task here; 20 and 60 measured alike (bench/bench_sweep_dask.py).
+DEFAULT_CHUNK_TRIALS = 20
 _ADDRESS = re.compile(r"tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-]*):(\d{1,5})")
 
 
@@ -45,7 +53,7 @@ class SweepClusterError(ExoError, RuntimeError):
 
 
 class WorkerKind(enum.Enum):
-    """What a local cluster's workers are: separate processes (default) or threads of this one."""
+    """What a local cluster's workers are: threads of this process (default) or separate processes."""
 
     PROCESSES = "processes"
     THREADS = "threads"
@@ -77,7 +85,8 @@ class ClusterOptions:
     workers : int
         Workers of the local cluster (default: this machine's cores).
     kind : WorkerKind
-        The local cluster's workers as processes (one thread each) or as threads of this process.
+        The local cluster's workers as threads of this process (default) or as processes (one
+        thread each).
     connect_timeout_s : float
         How long to wait for the scheduler (or the local cluster's start), s.
     kernel_threads : int or None
@@ -86,7 +95,7 @@ class ClusterOptions:
 
     scheduler: str | None = None
     workers: int = os.cpu_count() or 1
-    kind: WorkerKind = WorkerKind.PROCESSES
+    kind: WorkerKind = WorkerKind.THREADS
     connect_timeout_s: float = 10.0
     kernel_threads: int | None = 1
 
