@@ -33,6 +33,12 @@ and a rerun of the same file into the same folder resumes (``sweep.json`` holds 
 end: ``results.parquet`` (the tidy table of every trial), ``summary.csv`` (per point, condition and
 law) and the figures ``sweep_<factor>.png``: RMSE, torque RMS and the diverged fraction against
 each factor's levels, one line per law, the band the Monte Carlo spread (+/- one SD across trials).
+
+That is the serial path (:func:`run_sweep`, the reference). The command's default runs the same
+sweep on Dask (:mod:`exo_sim.sweep_dask`) in :class:`Chunk` s of a point's trials
+(:func:`run_chunk`, written into ``<out>/chunks/``; :func:`chunk_plan` is what a resume still has
+to compute); :func:`point_table` puts a point's chunks back in the serial order, so
+:func:`finish_sweep` writes the same table from either.
 """
 
 from __future__ import annotations
