@@ -78,32 +78,29 @@ def _arg(parse):
     return convert
 
 
-def _count(name: str):
-    """A parser of a whole number >= 1 for option ``name`` (``expected X, got Y``)."""
-    def parse(text: str) -> int:
+def _checked(name: str, kind: type, ok, expected: str):
+    """A parser for option ``name``: ``kind(text)`` for which ``ok`` holds, else ParameterError
+    ``{name}: expected {expected}, got 'text'``."""
+    def parse(text: str):
         try:
-            v = int(text)
+            v = kind(text)
         except ValueError:
-            v = 0
-        if v < 1:
-            raise ParameterError(f"{name}: expected an integer >= 1, got {text!r}")
+            v = None
+        if v is None or not ok(v):
+            raise ParameterError(f"{name}: expected {expected}, got {text!r}")
         return v
     parse.__name__ = name.lstrip("-")
     return parse
+
+
+def _count(name: str):
+    """A parser of a whole number >= 1 for option ``name``."""
+    return _checked(name, int, lambda v: v >= 1, "an integer >= 1")
 
 
 def _seconds(name: str):
     """A parser of a duration in (0, 600] s for option ``name``."""
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            v = math.nan
-        if not 0 < v <= 600:
-            raise ParameterError(f"{name}: expected seconds in (0, 600], got {text!r}")
-        return v
-    parse.__name__ = name.lstrip("-")
-    return parse
+    return _checked(name, float, lambda v: 0 < v <= 600, "seconds in (0, 600]")
 
 
 def _rate(text: str) -> float:
