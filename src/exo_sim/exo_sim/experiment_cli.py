@@ -204,7 +204,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=("compiled", "numpy"), default="compiled",
                    help="compiled (numba, default) or numpy (the reference path; same numbers to 1e-9)")
     p.add_argument("--threads", type=int, metavar="N",
-                   help="threads of the compiled engine (default: every core)")
+                   help="threads of the compiled engine (default: every core; in a sweep's Dask task: 1)")
     p.add_argument("--torque-limit", nargs=6, type=float, metavar="NM",
                    help="per-joint torque saturation, N m, joint order (0 = none); overrides --gains")
     p.add_argument("--controller-mass-error", type=float, default=0.0, metavar="FRACTION",
