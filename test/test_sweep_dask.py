@@ -265,6 +265,24 @@ def test_an_unreachable_scheduler_is_named_before_any_simulation(small, tmp_path
             pass  # pragma: no cover
 
 
+def test_a_resume_plans_only_the_missing_trials_whatever_the_chunk_size(small, tmp_path):
+    f, _ = small
+    spec = sweep.load_sweep(f)   # 2 points of 5 trials
+    out = tmp_path / "plan"
+    (out / "chunks").mkdir(parents=True)
+    (out / "points").mkdir()
+    (out / "chunks" / sweep.Chunk(0, 1, 3).file_name).write_bytes(b"")   # only names are read here
+    (out / "points" / "point_0001.parquet").write_bytes(b"")             # a point the serial path wrote
+    assert sweep.chunk_plan(spec, out, 2) == {0: [sweep.Chunk(0, 0, 1), sweep.Chunk(0, 3, 5)], 1: []}
+    assert sweep.chunk_plan(spec, out, 1) == {0: [sweep.Chunk(0, 0, 1), sweep.Chunk(0, 3, 4), sweep.Chunk(0, 4, 5)],
+                                              1: []}
+    (out / "chunks" / sweep.Chunk(0, 2, 4).file_name).write_bytes(b"")   # overlaps 1-3: refused, named
+    with pytest.raises(sweep.SweepFileError, match="expected chunks of disjoint trials"):
+        sweep.chunk_plan(spec, out, 2)
+    with pytest.raises(sweep.SweepFileError, match="--chunk-trials: expected an integer >= 1, got 0"):
+        sweep.chunk_plan(spec, tmp_path / "empty", 0)
+
+
 def test_addresses_and_chunk_plans():
     assert parse_scheduler_address("tcp://10.0.0.5:8786") == "tcp://10.0.0.5:8786"
     assert parse_scheduler_address("tcp://[::1]:8786") == "tcp://[::1]:8786"
