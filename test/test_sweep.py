@@ -128,6 +128,12 @@ BAD = [
     ("factors: {control_rate_hz: [5000]}", "factors.control_rate_hz[0]: expected rates in 100..2000 Hz"),
     ("factors: {armature: [titanium]}", "factors.armature[0]: expected a preset of config/actuators.yaml"),
     ("factors: {torque_bandwidth_hz: [0]}", "factors.torque_bandwidth_hz[0]: expected cutoffs > 0 Hz"),
+    ("factors: {controller_random_mismatch_percent: [100]}",
+     "factors.controller_random_mismatch_percent[0]: expected percentages >= 0 and < 100"),
+    ("factors: {controller_length_scale: [0]}", "factors.controller_length_scale[0]: expected factors > 0"),
+    ("factors: {velocity_estimate_cutoff_hz: [-5]}", "factors.velocity_estimate_cutoff_hz[0]: expected cutoffs > 0 Hz"),
+    ("factors: {velocity_estimate_cutoff_hz: [50], velocity_noise_sd_rad_s: [0.01]}",
+     "velocity"),
     ("factors: {delay_periods: 2}", "factors.delay_periods: expected a list of levels"),
     ("factors: []", "factors: expected a mapping of one or more of"),
     ("factors: {delay_periods: [0]\n", "expected valid YAML, got a parse error at line"),
@@ -150,6 +156,44 @@ def test_a_bad_file_is_one_line_before_any_simulation(tmp_path, capsys, monkeypa
     assert err.startswith(f"exo-experiment: error: {f}: "), err
     assert message in err, err
     assert not (out / "points").exists() or not any((out / "points").iterdir())
+
+
+def test_mismatch_and_velocity_estimate_factors_are_the_runners_settings(tmp_path):
+    """The controller's model mismatch (scales, random per trial with mismatch_seed) and the
+    velocity estimate as sweep factors: each point's spec is the runner's, and its rows equal
+    the runner's own for that spec."""
+    from exo_sim.mismatch import ModelMismatch
+
+    f = write(tmp_path, """\
+        design: grid
+        subjects: [M01]
+        speeds: [1.2]
+        controllers: [ct]
+        trials: 2
+        mismatch_seed: 4
+        factors:
+          controller_random_mismatch_percent: [0, 20]
+          controller_length_scale: [1.1]
+          velocity_estimate_cutoff_hz: [.inf, 50]
+        """)
+    spec = sweep.load_sweep(f)
+    assert len(spec.points) == 4 and spec.mismatch_seed == 4
+    p = spec.points[3]
+    assert dict(p.levels) == {"controller_random_mismatch_percent": 20.0, "controller_length_scale": 1.1,
+                              "velocity_estimate_cutoff_hz": 50.0}
+    ps = sweep.point_spec(spec, p)
+    assert ps.model_mismatch == ModelMismatch(0.0, True, (1.0,) * 3, (1.1,) * 3, (1.0,) * 3, 20.0, 4)
+    assert ps.disturbances == Disturbances(velocity_estimate=True, velocity_estimate_cutoff_hz=50.0)
+    assert sweep.point_spec(spec, spec.points[0]).disturbances == Disturbances(
+        velocity_estimate=True, velocity_estimate_cutoff_hz=math.inf)
+    out = tmp_path / "out"
+    assert main(["--sweep", str(f), "--out", str(out), "--progress", "off", "--serial", "--no-figures"]) == 0
+    t = pq.read_table(out / "results.parquet").to_pydict()
+    direct = run_experiment(ps)
+    mine = [i for i, pt in enumerate(t["point"]) if pt == 3]
+    assert len(mine) == len(direct.rows) == 2
+    for i, r in zip(mine, direct.rows):
+        assert t["rmse_deg"][i] == r.rmse_deg and t["torque_rms_nm"][i] == r.torque_rms_nm
 
 
 def test_random_needs_samples_and_a_missing_file_is_named(tmp_path, capsys):

@@ -11,6 +11,7 @@ A sweep file names the subjects, laws, trials and the **factors** to vary, and a
     trials: 20                   # Monte Carlo trials per subject and point
     seed: 0                      # the initial offsets' seed
     noise_seed: 0                # the sensor noise's seed
+    mismatch_seed: 0             # the controller's random model mismatch's seed
     factors:
       delay_periods: [0, 1, 2]
       position_noise_sd_rad: [0.0, 0.001]
@@ -22,7 +23,10 @@ list (one level drawn uniformly) or ``{low: A, high: B}`` (uniform; whole number
 ``delay_periods``; ``log: true`` for log-uniform). Factors (:data:`FACTORS`): ``delay_periods``,
 ``position_noise_sd_rad``, ``velocity_noise_sd_rad_s``, ``torque_bandwidth_hz`` (``.inf``: none),
 ``armature`` (a preset of ``config/actuators.yaml``, ``none``, or kg m^2 on every joint),
-``control_rate_hz``, ``controller_mass_error``, ``torque_limit_nm`` (every joint; 0: none).
+``control_rate_hz``, ``controller_mass_error``, ``controller_{mass,length,inertia}_scale`` (thigh,
+shank and foot alike), ``controller_random_mismatch_percent`` (each trial its own factors, seeded
+by ``mismatch_seed``), ``velocity_estimate_cutoff_hz`` (the law sees the rate estimated from the
+angles; ``.inf``: the plain finite difference), ``torque_limit_nm`` (every joint; 0: none).
 
 The whole file is checked before any simulation: a bad one gives one line naming the file, the
 field, the expected form and what was found (:class:`SweepFileError`). Every point is one
@@ -49,7 +53,7 @@ import itertools
 import json
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -87,10 +91,16 @@ FACTORS: dict[str, tuple[str, str]] = {
     "armature": ("armature", "a preset of config/actuators.yaml, none, or kg m^2 >= 0"),
     "control_rate_hz": ("float", "rates in 100..2000 Hz whose period divides 0.01 s"),
     "controller_mass_error": ("float", "relative errors > -1"),
+    "controller_mass_scale": ("float", "factors > 0 (thigh, shank and foot alike)"),
+    "controller_length_scale": ("float", "factors > 0 (thigh, shank and foot alike)"),
+    "controller_inertia_scale": ("float", "factors > 0 (thigh, shank and foot alike)"),
+    "controller_random_mismatch_percent": ("float", "percentages >= 0 and < 100 (each trial its own factors)"),
+    "velocity_estimate_cutoff_hz": ("float", "cutoffs > 0 Hz of the rate estimated from the angles "
+                                    "(.inf: the plain finite difference)"),
     "torque_limit_nm": ("float", "limits >= 0 N m on every joint (0: none)"),
 }
 TOP_KEYS = {"design", "samples", "design_seed", "subjects", "speeds", "controllers", "trials", "seed",
-            "noise_seed", "factors", "engine"}
+            "noise_seed", "mismatch_seed", "factors", "engine"}
 
 
 @dataclass(frozen=True)
@@ -120,6 +130,7 @@ class SweepSpec:
     points: tuple[Point, ...]
     engine: Engine = Engine.COMPILED
     text: str = field(default="", repr=False)
+    mismatch_seed: int = 0
 
     @property
     def digest(self) -> str:
@@ -173,6 +184,7 @@ class _Base:
 
     noise_seed: int = 0
     gains: Gains | None = None
+    mismatch_seed: int = 0
 
 
 def _armature(level) -> tuple[float, ...]:
@@ -191,8 +203,14 @@ def _apply(point: Point, base: _Base) -> tuple[Disturbances, SimSettings, ModelM
     dist = Disturbances(point.get("delay_periods", 0), point.get("position_noise_sd_rad", 0.0),
                         point.get("velocity_noise_sd_rad_s", 0.0), base.noise_seed,
                         point.get("torque_bandwidth_hz", math.inf), _armature(point.get("armature")))
+    cutoff = point.get("velocity_estimate_cutoff_hz")
+    if cutoff is not None:
+        dist = replace(dist, velocity_estimate=True, velocity_estimate_cutoff_hz=float(cutoff))
     mode = SimSettings("sampled", float(point.get("control_rate_hz", 1000.0)))
-    return dist, mode, ModelMismatch(point.get("controller_mass_error", 0.0)), gains
+    scales = [(float(point.get(f"controller_{q}_scale", 1.0)),) * 3 for q in ("mass", "length", "inertia")]
+    mismatch = ModelMismatch(point.get("controller_mass_error", 0.0), True, *scales,
+                             point.get("controller_random_mismatch_percent", 0.0), base.mismatch_seed)
+    return dist, mode, mismatch, gains
 
 
 def _int(path, fld, v, lo: int) -> int:
@@ -250,6 +268,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     trials = _int(path, "trials", data.get("trials", 20), 1)
     seed = _int(path, "seed", data.get("seed", 0), 0)
     noise_seed = _int(path, "noise_seed", data.get("noise_seed", 0), 0)
+    mismatch_seed = _int(path, "mismatch_seed", data.get("mismatch_seed", 0), 0)
     try:
         engine = Engine.parse(data.get("engine", "compiled"))
     except ExoError:
@@ -304,7 +323,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
             points.append(Point(i, tuple(lv)))
         points = tuple(points)
     spec = SweepSpec(str(path), design, tuple(subjects), speeds, tuple(controllers), trials, seed,
-                     noise_seed, checked, points, engine, text)
+                     noise_seed, checked, points, engine, text=text, mismatch_seed=mismatch_seed)
     for p in spec.points:  # every point through the runner's own checks, before any simulation
         try:
             point_spec(spec, p)
@@ -336,7 +355,7 @@ def point_spec(spec: SweepSpec, point: Point) -> ExperimentSpec:
     if key not in _COND_CACHE:
         _COND_CACHE.clear()
         _COND_CACHE[key] = _conditions(spec)
-    dist, mode, mismatch, gains = _apply(point, _Base(spec.noise_seed))
+    dist, mode, mismatch, gains = _apply(point, _Base(spec.noise_seed, mismatch_seed=spec.mismatch_seed))
     return ExperimentSpec(conditions=_COND_CACHE[key], controllers=spec.controllers, trials=spec.trials,
                           seed=spec.seed, modes=(mode,), gains=gains, disturbances=dist,
                           model_mismatch=mismatch, engine=spec.engine)
