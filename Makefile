@@ -2,7 +2,8 @@
 #   make demo   set up .venv on first use, then run the main job on the embedded default
 #   make test   set up .venv on first use, then run the whole test suite
 # Other targets: make study (the offline reproduction of the paper's study), make fidelity (the
-# paper's Table 6 reading by reading: docs/fidelity.md), make bench, make colcon-check, make clean.
+# paper's Table 6 reading by reading: docs/fidelity.md), make robustness (the README's robustness
+# figures: docs/figures/), make bench, make colcon-check, make clean.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -19,7 +20,7 @@ GAIT   ?= ../shared/gait
 FIDELITY_RECORDINGS := $(GAIT)/rajagopal2016_subject11noload_1.26ms-overground.csv \
 	$(GAIT)/opensim_subject01_1.13ms-treadmill-g10dof.csv $(GAIT)/opensim_subject01_1.13ms-treadmill-g2392.csv
 
-.PHONY: venv demo study fidelity test bench colcon-check clean
+.PHONY: venv demo study fidelity robustness test bench colcon-check clean
 
 venv: $(STAMP)
 
@@ -46,6 +47,21 @@ study: $(STAMP)
 fidelity: $(STAMP)
 	$(BIN)/exo-experiment --audit --trials 100 --out out/fidelity --trajectory normative $(FIDELITY_RECORDINGS)
 	cp out/fidelity/fidelity.md docs/fidelity.md
+
+# The robustness figures of the README (issue #12): the stability map against rate and delay,
+# then one sweep per factor (config/robustness/*.yaml: the three laws, M01, 20 trials per level),
+# each sweep's figure copied to docs/figures/robustness_<factor>.png (about a minute here).
+ROBUSTNESS := delay noise bandwidth armature mismatch velocity_estimate
+robustness: $(STAMP)
+	mkdir -p docs/figures
+	$(BIN)/exo-experiment --stability-map --figure docs/figures/stability_map.png
+	rm -rf out/robustness
+	set -e; for f in $(ROBUSTNESS); do \
+		$(BIN)/exo-experiment --sweep config/robustness/$$f.yaml --out out/robustness/$$f --serial --progress off; \
+		factor=$$(sed -n 's/^  \([a-z_]*\):.*/\1/p' config/robustness/$$f.yaml | head -1); \
+		cp out/robustness/$$f/sweep_$$factor.png docs/figures/robustness_$$f.png; \
+		cp out/robustness/$$f/summary.csv docs/figures/robustness_$$f.csv; \
+	done
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -91,3 +91,12 @@ def test_format_and_cli(capsys, pd_map):
                  "--duration", "0.2"]) == 0
     out = capsys.readouterr().out
     assert "| PD |" in out and "| CT |" in out and "Against actuator delay at 1000 Hz" in out
+
+
+def test_figure_of_the_map(tmp_path, pd_map):
+    """--figure draws the map (a PNG of some size) and says where."""
+    path = stability.figure_map(pd_map, tmp_path / "map.png")
+    assert path == tmp_path / "map.png" and path.stat().st_size > 10_000
+    assert main(["--stability-map", "--rates", "300", "1000", "--delays", "0", "2", "--trials", "1",
+                 "--duration", "0.2", "--figure", str(tmp_path / "cli.png")]) == 0
+    assert (tmp_path / "cli.png").stat().st_size > 10_000

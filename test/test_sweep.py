@@ -209,3 +209,13 @@ def test_example_sweep_file_is_valid():
     assert len(spec.points) == 18
     assert any(math.isinf(dict(p.levels)["torque_bandwidth_hz"]) for p in spec.points)
     assert np.isfinite([dict(p.levels)["delay_periods"] for p in spec.points]).all()
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "config" / "robustness").glob("*.yaml")),
+                         ids=lambda p: p.stem)
+def test_robustness_sweep_files_are_valid(path):
+    """make robustness's sweeps (config/robustness/*.yaml) pass the whole-file check, each one
+    factor of interest (the figure make robustness copies) first."""
+    spec = sweep.load_sweep(path)
+    assert spec.controllers == ("pd", "pd_g", "ct") and spec.trials == 20 and len(spec.points) >= 4
+    assert list(spec.factors)[0] in sweep.FACTORS

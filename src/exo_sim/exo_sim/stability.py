@@ -273,6 +273,52 @@ def format_map(result: dict, delay_rate_hz: float = DELAY_RATE_HZ) -> str:
     return "\n".join(lines)
 
 
+def figure_map(result: dict, path, delay_rate_hz: float = DELAY_RATE_HZ, title: str | None = None):
+    """The map as a figure: the diverged fraction of the trials against control rate (no delay)
+    and against actuator delay (at ``delay_rate_hz``), one line per law, with the theory's limit
+    of each law's fastest mode as a dashed vertical line of its colour (minimum stable rate;
+    largest stable delay + 1/2, between the last stable and the first unstable delay).
+
+    Parameters
+    ----------
+    result : dict
+        :func:`stability_map`'s result.
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+    """
+    from pathlib import Path
+
+    from .report import COLOURS, _plt, _save
+
+    plt = _plt()
+    fig, (ax_r, ax_d) = plt.subplots(1, 2, figsize=(11, 4))
+    styles = {"pd": dict(marker="o", ms=8), "pd_g": dict(marker="s", ms=4, ls="--"), "ct": dict(marker="^", ms=6)}
+    for law, res in result.items():
+        colour, name, m = COLOURS.get(law, "k"), DISPLAY_NAMES.get(law, law), res["mode"]
+        style = {"ls": "-", **styles.get(law, {"marker": "o"})}  # PD and PD+G often coincide: both visible
+        rates = [c.rate_hz for c in res["rate"]]
+        ax_r.plot(rates, [c.diverged / c.trials for c in res["rate"]], color=colour, label=name, **style)
+        ax_r.axvline(m.min_rate_hz(0), color=colour, ls="--", lw=1)
+        delays = [c.delay for c in res["delay"]]
+        ax_d.plot(delays, [c.diverged / c.trials for c in res["delay"]], color=colour, label=name, **style)
+        top = m.max_delay(delay_rate_hz)
+        if top <= max(delays):
+            ax_d.axvline(top + 0.5, color=colour, ls="--", lw=1)
+    ax_r.set_xscale("log")
+    ax_r.set_xlabel("control rate (Hz), no delay")
+    ax_d.set_xlabel(f"actuator delay (control periods at {delay_rate_hz:g} Hz)")
+    for ax in (ax_r, ax_d):
+        ax.set_ylabel("diverged fraction of the trials")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    ax_r.legend(title="measured; dashed: theory", fontsize=8)
+    return _save(fig, Path(path), title or "Sampled-data stability of the three laws (Table-2 gains)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m exo_sim.stability``: print the map for M01 on the 1.2 m/s normative gait."""
     import argparse
@@ -292,6 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--delay-rate", type=float, default=DELAY_RATE_HZ, metavar="HZ")
     p.add_argument("--armature", nargs=6, type=float, metavar="KG_M2",
                    help="the plant's motor reflected inertia per joint, kg m^2 (default none)")
+    p.add_argument("--figure", metavar="PNG", help="also draw the map (diverged fraction against rate and "
+                   "delay, with the theory's limits) into this file")
     a = p.parse_args(argv)
     t0 = time.perf_counter()
     res = stability_map(ExoModel.from_subject(a.subject), default_reference(a.speed), rates_hz=a.rates,
@@ -303,6 +351,9 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(format_map(res, a.delay_rate))
     print()
+    if a.figure:
+        arm_title = " with armature" if a.armature else ""
+        print(f"wrote {figure_map(res, a.figure, a.delay_rate, f'Sampled-data stability, {a.subject}, Table-2 gains{arm_title}')}")
     print(f"({time.perf_counter() - t0:.0f} s on {platform.node()}, {platform.processor() or platform.machine()})")
     return 0
 
