@@ -62,6 +62,12 @@ _DESCRIBING_EVENTS = ("desired_stream",)
 PROGRESS_PERIOD_S = 0.02
 #: How long a batch wait blocks when nothing arrives, s (the stop flag is seen this often).
 TAKE_TIMEOUT_S = 0.05
+#: Shortest time between two batches, s: what arrives meanwhile is taken in one wait-set pass.
+#: Taking as soon as a message arrives woke the recorder once or twice per lock-step step, and
+#: each wake-up with its wait set cost more than the messages it took (docs/step_costs.md), on
+#: cores the plant and the controller need. Far below every deadline the recorder has: the
+#: plant's record window (200 steps), the 20 ms acknowledgements, the stop's drain.
+BATCH_PERIOD_S = 0.01
 
 
 def message_class(type_name: str):
@@ -118,6 +124,7 @@ class Recorder(Node):
         self.acked_ns: int | None = None
         self.states_since_ack = 0
         self.last_ack = time.monotonic()
+        self.next_batch = 0.0
         self.get_logger().info(f"recording {len(self.channels)} topics to {bag_dir}")
 
     # ------------------------------------------------------------------ the loop
@@ -162,8 +169,13 @@ class Recorder(Node):
 
     def spin(self, executor) -> None:
         """One iteration of the node's loop (exo_ros_common.node_main.run): record, then serve
-        the node's own entities (parameters, publishers)."""
+        the node's own entities (parameters, publishers). Batches are at least ``BATCH_PERIOD_S``
+        apart."""
+        wait = self.next_batch - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
         self.record(TAKE_TIMEOUT_S)
+        self.next_batch = time.monotonic() + BATCH_PERIOD_S
         executor.spin_once(timeout_sec=0)
 
     # ------------------------------------------------------------------ the end
