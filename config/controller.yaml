@@ -29,7 +29,7 @@ exo_controller:
     # the 1 kHz loop, enough for live plots; 1 = every state (costs a DDS message per step)
     state_every_n: 10
     # answer states once the commands have this many matched subscriptions (exo-bringup: 2,
-    # the plant and the recorder: no command published before the recorder hears it); 0 = no wait
+    # the plant and the recorder: no command published before the recorder hears it); a start gate (once open, it stays open); 0 = no wait
     wait_command_subscribers: 0
     exoskeleton: true     # add the exoskeleton component masses
     # Disturbances (issue #12), as the offline runner's options: an actuator delay of N control

@@ -121,6 +121,7 @@ class Controller(Node):
         self.answered = 0
         self.pending: bytes | None = None
         self.wait_subscribers = p["wait_command_subscribers"]
+        self.gate_open = self.wait_subscribers <= 0
         self.retry = None
         self.counts = dict(bad_states=0, rejected_samples=0, superseded_states=0)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
@@ -181,7 +182,13 @@ class Controller(Node):
 
     # ------------------------------------------------------------------ states
     def _ready(self) -> bool:
-        return self.cmd_pub.get_subscription_count() >= self.wait_subscribers
+        """The commands have ``wait_command_subscribers`` matched subscriptions, or had them once:
+        a start gate, asked of the graph only until it opens (it was asked for every state). A
+        subscriber leaving mid-run (a killed recorder) no longer holds the states: the plant still
+        gets its answers, and what the recorder misses is its loss, counted in the bag."""
+        if not self.gate_open:
+            self.gate_open = self.cmd_pub.get_subscription_count() >= self.wait_subscribers
+        return self.gate_open
 
     def on_state(self, data: bytes) -> None:
         """A measured state (serialized JointState, decoded by exo_ros_common.wire)."""

@@ -52,7 +52,7 @@ CONTROLLER = NodeParameters(
         ParamSpec("controller_name", "exo_controller", "topic prefix: /<controller_name>/commands"),
         ParamSpec("wait_command_subscribers", 0, "answer states only once the commands have this many matched "
                   "subscriptions (exo-bringup: 2, the plant and the recorder, so no command is published before "
-                  "the recorder hears it); 0 = no wait", integer(lo=0, hi=100)),
+                  "the recorder hears it); a start gate: once open it stays open; 0 = no wait", integer(lo=0, hi=100)),
         ParamSpec("state_every_n", 10, "publish the controller state for every n-th state (10: 100 Hz at "
                   "a 1 kHz loop, enough for live plots; each message costs the loop a DDS publish)",
                   integer(lo=1)),
