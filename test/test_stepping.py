@@ -43,8 +43,8 @@ class Sink:
         return [e[2] for e in self.events if e[0] == kind][-1]
 
 
-def make(mode=Mode.LOCKSTEP, end_k=200, flow_control=False, **settings):
-    plant = SteppedPlant(MODEL, REF, 1000.0, 1e-3, OFFSETS)
+def make(mode=Mode.LOCKSTEP, end_k=200, flow_control=False, engine="numpy", **settings):
+    plant = SteppedPlant(MODEL, REF, 1000.0, 1e-3, OFFSETS, engine=engine)
     sink = Sink()
     st = Stepper(plant, SteppingSettings(mode=mode, **settings), sink, end_k, epoch_ns=5_000_000_000,
                  epoch_s=100.0, flow_control=flow_control)
@@ -63,8 +63,10 @@ def answer(state, law=LAW):
 
 
 # ---------------------------------------------------------------------------- lock-step
-def test_lockstep_applies_each_answer_to_its_state_and_matches_the_offline_loop():
-    st, sink = make(end_k=300)
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_lockstep_applies_each_answer_to_its_state_and_matches_the_offline_loop(engine):
+    st, sink = make(end_k=300, engine=engine)
+    assert st.plant.engine == engine
     now = 0.0
     st.start(now)
     while not st.finished:
@@ -201,14 +203,40 @@ def test_silent_recorder_is_given_up_after_its_timeout():
     assert len(sink.states) == 101 and st.exit_code == EXIT_OK
 
 
-def test_divergence_ends_the_run():
-    st, sink = make(end_k=500)
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_divergence_ends_the_run(engine):
+    st, sink = make(end_k=500, engine=engine)
     st.start(0.0)
     for i in range(500):
         st.on_command(sink.states[-1][0], np.full(6, 5e4), 0.001 * i)
         if st.finished:
             break
     assert st.exit_code == EXIT_DIVERGED and sink.kinds()[-2:] == ["diverged", "finished"]
+
+
+@pytest.mark.parametrize("rate, max_dt", [(1000.0, 1e-3), (400.0, 1e-3), (100.0, 1e-3)])
+def test_compiled_period_equals_the_numpy_reference(rate, max_dt):
+    """The plant's compiled period (exo_sim._kernel.held_rk4_step) against the numpy path: the
+    same states under random torques, through the sub-steps, to the divergence at the same time."""
+    a = SteppedPlant(MODEL, REF, rate, max_dt, OFFSETS)
+    b = SteppedPlant(MODEL, REF, rate, max_dt, OFFSETS, engine="compiled")
+    assert (a.engine, b.engine) == ("numpy", "compiled")
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        tau = rng.normal(0.0, 30.0, 6) * (1 + k // 100) ** 4  # grows until the legs diverge
+        assert a.advance(tau) == b.advance(tau)
+        np.testing.assert_allclose(b.qa, a.qa, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.qda, a.qda, rtol=0, atol=1e-12)
+        if a.diverged:
+            break
+    assert a.diverged and b.diverged and a.diverged_at_s == b.diverged_at_s and a.k == b.k
+
+
+def test_compiled_plant_with_a_prescribed_pelvis_runs_the_numpy_path():
+    plant = SteppedPlant(MODEL, REF, 1000.0, 1e-3, OFFSETS, "prescribed", engine="compiled")
+    assert plant.engine == "numpy"
+    with pytest.raises(ParameterError, match="engine"):
+        SteppedPlant(MODEL, REF, 1000.0, 1e-3, OFFSETS, engine="fortran")
 
 
 # ---------------------------------------------------------------------------- real time

@@ -82,10 +82,18 @@ class SteppedPlant:
     initial : (q_d0, qd_d0), optional
         The desired state at t = 0 (rad, rad/s, (6,) each; the node: the stream's first sample);
         default ``reference.evaluate(0.0)``.
+    engine : {"numpy", "compiled"}
+        ``numpy`` (the reference path: :func:`exo_sim.simulate.rk4_step` on
+        ``LegDynamics.forward_one``) or ``compiled`` (:func:`exo_sim._kernel.held_rk4_step`, the
+        same arithmetic in numba, a tenth of the time per period; tested against numpy to 1e-12).
+        The compiled step holds the pelvis: with ``pelvis="prescribed"`` the numpy path runs.
+        The first compiled plant in a process loads (or, the first time after an edit of the
+        kernel, compiles: seconds) the kernel: :func:`warm_up` does it ahead of time.
     """
 
     def __init__(self, model: ExoModel, reference, control_rate_hz: float = 1000.0,
-                 max_plant_dt: float = 1e-3, offsets_deg=np.zeros(6), pelvis: str = "held", initial=None):
+                 max_plant_dt: float = 1e-3, offsets_deg=np.zeros(6), pelvis: str = "held", initial=None,
+                 engine: str = "numpy"):
         if pelvis not in ("held", "prescribed"):
             raise ParameterError(f"pelvis: expected 'held' or 'prescribed', got {pelvis!r}")
         self.settings = SimSettings("sampled", control_rate_hz, max_plant_dt=max_plant_dt)
@@ -106,6 +114,10 @@ class SteppedPlant:
         self.tau = np.zeros(6)         # the torque held over the last period (the state's effort)
         self.diverged = False
         self.diverged_at_s: float | None = None
+        if engine not in ("numpy", "compiled"):
+            raise ParameterError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
+        self._compiled = _compiled_step(self.dynamics) if engine == "compiled" and pelvis == "held" else None
+        self.engine = "compiled" if self._compiled is not None else "numpy"  # what integrates
 
     @property
     def t_ns(self) -> int:
@@ -140,6 +152,8 @@ class SteppedPlant:
 
         t0 = self.t
         q, v = self.qa, self.qda
+        if self._compiled is not None:  # one signature: contiguous float64 (6,) arrays
+            return self._advance_compiled(np.ascontiguousarray(tau), t0)
         for i in range(self.sub):  # checked after every sub-step, as the offline runner does
             q, v = rk4_step(accel, t0 + i * self.h, q, v, self.h, tau_of)
             if out_of_bounds(self.reference.evaluate(t0 + (i + 1) * self.h)[0], q, v, self.settings):
@@ -147,6 +161,21 @@ class SteppedPlant:
                 self.diverged_at_s = t0 + (i + 1) * self.h
                 return False
             self.qa, self.qda = q, v
+        self.k += 1
+        return True
+
+    def _advance_compiled(self, tau: np.ndarray, t0: float) -> bool:
+        step, P, arm = self._compiled
+        cfg = self.settings
+        q, v = self.qa, self.qda
+        for i in range(self.sub):
+            q_d = np.ascontiguousarray(self.reference.evaluate(t0 + (i + 1) * self.h)[0], dtype=float)
+            qn, vn = np.empty(6), np.empty(6)
+            if step(P, arm, q, v, tau, self.h, q_d, cfg.divergence_error_rad, cfg.divergence_rate_rad_s, qn, vn):
+                self.diverged = True
+                self.diverged_at_s = t0 + (i + 1) * self.h
+                return False
+            self.qa, self.qda = q, v = qn, vn
         self.k += 1
         return True
 
@@ -161,3 +190,22 @@ class SteppedPlant:
         vel = [0.0, *self.qda.tolist(), 0.0, yd]
         eff = [0.0, *self.tau.tolist(), 0.0, 0.0]
         return COORDINATE_NAMES, pos, vel, eff
+
+
+def _compiled_step(dynamics) -> tuple:
+    """(kernel step, parameter row (19,), armature (6,)) of one plant's legs."""
+    from ._kernel import held_rk4_step
+    from .fast import _param_rows
+
+    arm = np.array(np.broadcast_to(dynamics.armature_rows(1), (1, 6))[0], dtype=float)
+    return held_rk4_step, _param_rows(dynamics, 1)[0].copy(), arm
+
+
+def warm_up() -> None:
+    """Load (or compile) the plant's compiled step now, not at the first period: a node calls it
+    before it announces itself, so that a compile never looks like a stall."""
+    from exo_dynamics import ExoModel as _Model
+
+    step, P, arm = _compiled_step(_Model.from_subject("M01").leg_dynamics())
+    z = np.zeros(6)
+    step(P, arm, z, z, z, 1e-3, z, 1.0, 1.0, np.empty(6), np.empty(6))

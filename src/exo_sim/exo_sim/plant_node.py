@@ -24,6 +24,11 @@ ahead of what the recorder has written, and holds its end until the recorder has
 state. In real time it first measures what one period costs it (``calibration`` event; a rate
 it cannot sustain is said there and in the ``finished`` event).
 
+A period is integrated by the compiled kernel (``engine: compiled``, the offline runner's numba
+arithmetic: the same states as the numpy reference path, ``engine: numpy``, to rounding; a tenth
+of its time). The kernel is loaded, or compiled the first time, before the node creates its
+topics, so nothing waits on it once the node can be discovered.
+
 Events: ``/exo_sim/events`` (std_msgs/String, JSON): started, calibration, command_timeout,
 commands_resumed, stall, recorder_stalled, diverged, finished. A malformed command, sample or
 event is logged and ignored. Parameters: :data:`exo_sim.plant_params.PLANT` (``config/plant.yaml``).
@@ -51,7 +56,7 @@ from exo_ros_common.messages import NameMap, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 
-from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg
+from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg, warm_up
 from .plant_params import PLANT, parse_wait
 from .stepping import EXIT_ERROR, Mode, SafeTorque, Stepper, SteppingSettings
 
@@ -90,6 +95,9 @@ class PlantSimulator(Node):
             safe_damping=p["safe_damping"], record_window=p["record_window_steps"],
             record_timeout_s=p["record_timeout_s"], clock_period_ns=int(round(p["clock_period_s"] * 1e9)))
         self.model = ExoModel.from_subject(p["subject"], exoskeleton=p["exoskeleton"])
+        self.engine = p["engine"]
+        if self.engine == "compiled":
+            warm_up()  # before the node's topics exist: a first compile is not a start-up stall
         from exo_control.desired import ReferenceMode, StreamBuffer
 
         self.buffer = StreamBuffer(ReferenceMode.HERMITE)
@@ -175,7 +183,7 @@ class PlantSimulator(Node):
         epoch, q0, qd0 = self.first_sample
         try:
             plant = SteppedPlant(self.model, StreamedDesired(self.buffer, self.pelvis_reference), self.rate,
-                                 self.max_dt, self.offsets, self.pelvis, initial=(q0, qd0))
+                                 self.max_dt, self.offsets, self.pelvis, initial=(q0, qd0), engine=self.engine)
         except ExoError as exc:
             self.get_logger().error(f"cannot start: {exc}")
             self.exit_code = EXIT_ERROR
@@ -207,7 +215,7 @@ class PlantSimulator(Node):
         from exo_gait_player.default import default_reference
 
         probe = SteppedPlant(self.model, self.pelvis_reference or default_reference(1.2), self.rate, self.max_dt,
-                             self.offsets, self.pelvis)
+                             self.offsets, self.pelvis, engine=self.engine)
         n, t0 = 0, time.perf_counter()
         while n < 20 or (time.perf_counter() - t0 < 0.1 and n < 500):
             probe.advance(np.zeros(6))
@@ -232,7 +240,7 @@ class PlantSimulator(Node):
                    pelvis=self.pelvis, end_s=self.end_k * self.plant.period_ns * 1e-9, epoch_ns=self.epoch_ns,
                    effort_convention=EFFORT_CONVENTION.value, flow_control=self.stepper.flow_control,
                    max_command_age_periods=self.settings.max_command_age,
-                   safe_torque=self.settings.safe_torque.value)
+                   safe_torque=self.settings.safe_torque.value, engine=self.plant.engine)
         if extra:
             self.event("calibration", 0.0, **extra)
             if not extra["sustainable"]:
