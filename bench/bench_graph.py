@@ -145,6 +145,11 @@ def spy_shares(path: Path) -> dict[str, float]:
     return {k: v / total for k, v in counts.items()} if total else {}
 
 
+#: Round trips of the ping-pong of each run: a few seconds, about the length of a lock-step run of
+#: 4 cycles, so both see the machine's load over a similar stretch (3,000, half a second, gave the
+#: same ping-pong code 4,218 and 7,604 round trips/s as medians of two variants in one series).
+PINGPONG_ROUND_TRIPS = 15000
+
 SPY_RATE_HZ = 400
 SPY_SECONDS = 4
 
@@ -233,7 +238,7 @@ def lockstep(args) -> None:
     for _ in range(args.lockstep_runs):  # interleaved, so every variant sees the same machine
         for name, env in variants:
             r = res[name]
-            r["ref"].append(pingpong(3000, env))
+            r["ref"].append(pingpong(PINGPONG_ROUND_TRIPS, env))
             bag, cpu, threads, spies = one_run("lockstep", 1000.0, args.cycles, "ct", env, args.profile)
             fin = finished(bag)
             steps, rate = fin["steps"], fin["steps_per_wall_s"]
@@ -249,7 +254,8 @@ def lockstep(args) -> None:
         print(f"  lock-step {statistics.median(r['rates']):.0f} steps/s median (min {min(r['rates']):.0f}, "
               f"max {max(r['rates']):.0f}); minimal 2-process ping-pong, same loop and QoS, same run: "
               f"{statistics.median(r['ref']):.0f} round trips/s; ratio graph / ping-pong "
-              f"{statistics.median(ratios):.2f} median (per run: {', '.join(f'{x:.2f}' for x in ratios)})")
+              f"{statistics.median(ratios):.2f} median (per run: {', '.join(f'{x:.2f}' for x in ratios)}; "
+              f"ratio of the medians {statistics.median(r['rates']) / statistics.median(r['ref']):.2f})")
         names = sorted({k for c in r["cpus"] for k in c})
         print("  CPU per step, us (median over runs; from the start of stepping to the end, 10 ms "
               "sampling, clock ticks of 10 ms): " +
