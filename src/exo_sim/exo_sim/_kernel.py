@@ -402,31 +402,21 @@ def held_rk4_step(P, arm, q, v, tau, h, q_d, err_max, rate_max, out_q, out_v):
     ``out_v``: :func:`exo_sim.simulate.rk4_step` with ``LegDynamics.forward_one``, in the same
     order of operations (the lock-step plant's period, :class:`exo_sim.plant.SteppedPlant`).
     Returns True if the new state is out of bounds against ``q_d`` (simulate.out_of_bounds)."""
-    a1 = np.empty(6)
-    a2 = np.empty(6)
-    a3 = np.empty(6)
-    a4 = np.empty(6)
-    q2 = np.empty(6)
-    v2 = np.empty(6)
-    _forward(P, arm, q, v, tau, False, 0.0, 0.0, a1)
+    sq = np.empty((4, 6))  # the stages' states and accelerations
+    sv = np.empty((4, 6))
+    a = np.empty((4, 6))
     for j in range(6):
-        q2[j] = q[j] + 0.5 * h * v[j]
-        v2[j] = v[j] + 0.5 * h * a1[j]
-    q3 = np.empty(6)
-    v3 = np.empty(6)
-    _forward(P, arm, q2, v2, tau, False, 0.0, 0.0, a2)
-    for j in range(6):
-        q3[j] = q[j] + 0.5 * h * v2[j]
-        v3[j] = v[j] + 0.5 * h * a2[j]
-    q4 = np.empty(6)
-    v4 = np.empty(6)
-    _forward(P, arm, q3, v3, tau, False, 0.0, 0.0, a3)
-    for j in range(6):
-        q4[j] = q[j] + h * v3[j]
-        v4[j] = v[j] + h * a3[j]
-    _forward(P, arm, q4, v4, tau, False, 0.0, 0.0, a4)
+        sq[0, j] = q[j]
+        sv[0, j] = v[j]
+    for st in range(4):
+        _forward(P, arm, sq[st], sv[st], tau, False, 0.0, 0.0, a[st])
+        if st < 3:
+            wh = (0.5 if st < 2 else 1.0) * h
+            for j in range(6):
+                sq[st + 1, j] = q[j] + wh * sv[st, j]
+                sv[st + 1, j] = v[j] + wh * a[st, j]
     h6 = h / 6
     for j in range(6):
-        out_q[j] = q[j] + h6 * (v[j] + 2 * v2[j] + 2 * v3[j] + v4[j])
-        out_v[j] = v[j] + h6 * (a1[j] + 2 * a2[j] + 2 * a3[j] + a4[j])
+        out_q[j] = q[j] + h6 * (v[j] + 2 * sv[1, j] + 2 * sv[2, j] + sv[3, j])
+        out_v[j] = v[j] + h6 * (a[0, j] + 2 * a[1, j] + 2 * a[2, j] + a[3, j])
     return _out_of_bounds(q_d, out_q, out_v, err_max, rate_max)
