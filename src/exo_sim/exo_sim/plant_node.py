@@ -97,7 +97,12 @@ class PlantSimulator(Node):
         self.model = ExoModel.from_subject(p["subject"], exoskeleton=p["exoskeleton"])
         self.engine = p["engine"]
         if self.engine == "compiled":
-            warm_up()  # before the node's topics exist: a first compile is not a start-up stall
+            try:  # before the node's topics exist: a first compile is not a start-up stall
+                warm_up()
+            except Exception as exc:  # noqa: BLE001 - numba or its cache unusable here: the reference path
+                self.get_logger().warning(f"compiled engine unavailable ({type(exc).__name__}: {exc}); "
+                                          f"integrating with numpy")
+                self.engine = "numpy"
         from exo_control.desired import ReferenceMode, StreamBuffer
 
         self.buffer = StreamBuffer(ReferenceMode.HERMITE)
