@@ -412,3 +412,29 @@ def run_rows(continuous, h, sub, per_out, k_samples, err_max, rate_max,
                     break
             if dead:
                 break
+
+
+@nb.njit(**_JIT)
+def held_rk4_step(P, arm, q, v, tau, h, q_d, err_max, rate_max, out_q, out_v):
+    """One RK4 step of the legs (pelvis held) under the held torque ``tau``, into ``out_q``,
+    ``out_v``: :func:`exo_sim.simulate.rk4_step` with ``LegDynamics.forward_one``, in the same
+    order of operations (the lock-step plant's period, :class:`exo_sim.plant.SteppedPlant`).
+    Returns True if the new state is out of bounds against ``q_d`` (simulate.out_of_bounds)."""
+    sq = np.empty((4, 6))  # the stages' states and accelerations
+    sv = np.empty((4, 6))
+    a = np.empty((4, 6))
+    for j in range(6):
+        sq[0, j] = q[j]
+        sv[0, j] = v[j]
+    for st in range(4):
+        _forward(P, arm, sq[st], sv[st], tau, False, 0.0, 0.0, a[st])
+        if st < 3:
+            wh = (0.5 if st < 2 else 1.0) * h
+            for j in range(6):
+                sq[st + 1, j] = q[j] + wh * sv[st, j]
+                sv[st + 1, j] = v[j] + wh * a[st, j]
+    h6 = h / 6
+    for j in range(6):
+        out_q[j] = q[j] + h6 * (v[j] + 2 * sv[1, j] + 2 * sv[2, j] + sv[3, j])
+        out_v[j] = v[j] + h6 * (a[0, j] + 2 * a[1, j] + 2 * a[2, j] + a[3, j])
+    return _out_of_bounds(q_d, out_q, out_v, err_max, rate_max)

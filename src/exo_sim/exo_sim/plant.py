@@ -97,11 +97,18 @@ class SteppedPlant:
     and a state's effort is the mean applied torque over the period that ended (the offline
     runner records the mean over the period's first RK4 sub-step: the same number when the period
     is one sub-step, as at 1 kHz with the default ``max_plant_dt``).
+    engine : {"numpy", "compiled"}
+        ``numpy`` (the reference path: :func:`exo_sim.simulate.rk4_step` on
+        ``LegDynamics.forward_one``) or ``compiled`` (:func:`exo_sim._kernel.held_rk4_step`, the
+        same arithmetic in numba, a tenth of the time per period; tested against numpy to 1e-12).
+        The compiled step holds the pelvis: with ``pelvis="prescribed"`` the numpy path runs.
+        The first compiled plant in a process loads (or, the first time after an edit of the
+        kernel, compiles: seconds) the kernel: :func:`warm_up` does it ahead of time.
     """
 
     def __init__(self, model: ExoModel, reference, control_rate_hz: float = 1000.0,
                  max_plant_dt: float = 1e-3, offsets_deg=np.zeros(6), pelvis: str = "held", initial=None,
-                 actuator: Disturbances | None = None):
+                 actuator: Disturbances | None = None, engine: str = "numpy"):
         if pelvis not in ("held", "prescribed"):
             raise ParameterError(f"pelvis: expected 'held' or 'prescribed', got {pelvis!r}")
         self.actuator = Disturbances() if actuator is None else actuator
@@ -128,6 +135,10 @@ class SteppedPlant:
         self.tau = np.zeros(6)         # the torque held over the last period (the state's effort)
         self.diverged = False
         self.diverged_at_s: float | None = None
+        if engine not in ("numpy", "compiled"):
+            raise ParameterError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
+        self._compiled = _compiled_step(self.dynamics) if engine == "compiled" and pelvis == "held" else None
+        self.engine = "compiled" if self._compiled is not None else "numpy"  # what integrates
 
     @property
     def t_ns(self) -> int:
@@ -171,8 +182,13 @@ class SteppedPlant:
                 sub_tau = tau + (self.y - tau) * f_m
                 self.y = tau + (self.y - tau) * f_e
                 applied += sub_tau
-            q, v = rk4_step(accel, t0 + i * self.h, q, v, self.h, tau_of)
-            if out_of_bounds(self.reference.evaluate(t0 + (i + 1) * self.h)[0], q, v, self.settings):
+            if self._compiled is not None:
+                q, v, out = self._sub_step_compiled(q, v, np.ascontiguousarray(sub_tau, dtype=float),
+                                                    t0 + (i + 1) * self.h)
+            else:
+                q, v = rk4_step(accel, t0 + i * self.h, q, v, self.h, tau_of)
+                out = out_of_bounds(self.reference.evaluate(t0 + (i + 1) * self.h)[0], q, v, self.settings)
+            if out:
                 self.diverged = True
                 self.diverged_at_s = t0 + (i + 1) * self.h
                 return False
@@ -181,6 +197,15 @@ class SteppedPlant:
             self.tau = applied / self.sub
         self.k += 1
         return True
+
+    def _sub_step_compiled(self, q, v, tau: np.ndarray, t_end: float):
+        """One RK4 sub-step by the compiled kernel: (q, v, out of bounds at t_end)."""
+        step, P, arm = self._compiled
+        cfg = self.settings
+        q_d = np.ascontiguousarray(self.reference.evaluate(t_end)[0], dtype=float)
+        qn, vn = np.empty(6), np.empty(6)
+        out = step(P, arm, q, v, tau, self.h, q_d, cfg.divergence_error_rad, cfg.divergence_rate_rad_s, qn, vn)
+        return qn, vn, out
 
     def joint_state(self) -> tuple[tuple[str, ...], list, list, list]:
         """(names, position, velocity, effort) of all nine coordinates at the current time.
@@ -193,3 +218,22 @@ class SteppedPlant:
         vel = [0.0, *self.qda.tolist(), 0.0, yd]
         eff = [0.0, *self.tau.tolist(), 0.0, 0.0]
         return COORDINATE_NAMES, pos, vel, eff
+
+
+def _compiled_step(dynamics) -> tuple:
+    """(kernel step, parameter row (19,), armature (6,)) of one plant's legs."""
+    from ._kernel import held_rk4_step
+    from .fast import _param_rows
+
+    arm = np.array(np.broadcast_to(dynamics.armature_rows(1), (1, 6))[0], dtype=float)
+    return held_rk4_step, _param_rows(dynamics, 1)[0].copy(), arm
+
+
+def warm_up() -> None:
+    """Load (or compile) the plant's compiled step now, not at the first period: a node calls it
+    before it announces itself, so that a compile never looks like a stall."""
+    from exo_dynamics import ExoModel as _Model
+
+    step, P, arm = _compiled_step(_Model.from_subject("M01").leg_dynamics())
+    z = np.zeros(6)
+    step(P, arm, z, z, z, 1e-3, z, 1.0, 1.0, np.empty(6), np.empty(6))
