@@ -89,8 +89,9 @@ def test_lockstep_applies_each_answer_to_its_state_and_matches_the_offline_loop(
         np.testing.assert_allclose(sink.states[k + 1][3], off.tau[0, k], rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("rate_hz", [1000.0, 500.0])
-def test_actuator_lag_and_armature_match_the_offline_loop(rate_hz):
+def test_actuator_lag_and_armature_match_the_offline_loop(rate_hz, engine):
     """The plant's actuator (a 12 Hz torque bandwidth and the geared_24 armature) integrates as
     the offline runner's: the same states to 1e-12 at 1 kHz and at 500 Hz (two RK4 sub-steps per
     period); at 1 kHz (one sub-step) the state's effort is the offline applied torque too."""
@@ -99,7 +100,8 @@ def test_actuator_lag_and_armature_match_the_offline_loop(rate_hz):
 
     actuator = Disturbances(torque_bandwidth_hz=12.0, armature_kg_m2=drive_armature("geared_24"))
     law = make_law("ct", MODEL)
-    plant = SteppedPlant(MODEL, REF, rate_hz, 1e-3, OFFSETS, actuator=actuator)
+    plant = SteppedPlant(MODEL, REF, rate_hz, 1e-3, OFFSETS, actuator=actuator, engine=engine)
+    assert plant.engine == engine
     period_ns = int(round(1e9 / rate_hz))
     end_k = int(0.3 * rate_hz)
     sink = Sink()
