@@ -14,6 +14,13 @@ A node may give ``spin(executor)`` (one iteration of its own loop, for example a
 messages in batches) and ``close()``. A start-up failure is one line on stderr (``<node>: cannot
 start: <reason>``) and exit code 2 for a rejected parameter, 1 otherwise; an exception escaping a
 callback is reported and the node goes on.
+
+Several nodes in one process (manual composition, the rclpy equivalent of a component
+container): ``run(Composition((PlantSimulator, Controller)))`` builds the nodes in that order on
+one context and one executor, with their own names, parameter sections, topics and QoS. The
+first node leads: on the way out the nodes are closed in order, then all their publishers are
+flushed within the one budget, then each is removed from the executor and destroyed, in order;
+the exit code is the first non-zero ``exit_code`` of the nodes, in order (the lead's first).
 """
 
 from __future__ import annotations
@@ -22,7 +29,8 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence, Union
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -89,15 +97,18 @@ def make_executor(kind: str = "events"):
     return SingleThreadedExecutor()
 
 
-def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
+def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S, *more: Node) -> None:
     """Wait until every publisher's messages are acknowledged by its reliable subscribers (all
     publishers together at most ``timeout_s``; after a stop signal, at most until
-    :data:`STOP_FLUSH_BUDGET_S` after it, so that the whole stop fits its 2 s on a loaded machine)."""
+    :data:`STOP_FLUSH_BUDGET_S` after it, so that the whole stop fits its 2 s on a loaded machine).
+
+    ``more`` nodes (a composed process) are flushed after ``node``, within the same deadline.
+    """
     deadline = time.monotonic() + timeout_s
     since = stop.since_signal()
     if since is not None:
         deadline = min(deadline, time.monotonic() + max(0.0, STOP_FLUSH_BUDGET_S - since))
-    for pub in list(node.publishers):
+    for pub in [p for n in (node, *more) for p in list(n.publishers)]:
         left = deadline - time.monotonic()
         if left <= 0:
             return
@@ -107,6 +118,28 @@ def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
             pass
 
 
+NodeFactory = Callable[[], Node]
+
+
+@dataclass(frozen=True)
+class Composition:
+    """Several nodes in one process on one executor (manual composition).
+
+    Attributes
+    ----------
+    factories : tuple of callables
+        Each builds one node (a node class, typically), in this order; the first is the lead (its
+        end ends the process, its exit code comes first). On the way out the nodes are closed,
+        flushed, removed and destroyed in this order.
+    """
+
+    factories: tuple[NodeFactory, ...]
+
+    def __post_init__(self) -> None:
+        if not self.factories:
+            raise ValueError("expected at least one node factory in a Composition, got none")
+
+
 def _name(node, factory=None) -> str:
     """The node's name, or its table's (the node may have failed before it had one)."""
     if node is not None:
@@ -114,19 +147,50 @@ def _name(node, factory=None) -> str:
     return getattr(getattr(factory, "PARAMETERS", None), "node", "node")
 
 
-def run(node_factory: Callable[[], Node], args: list[str] | None = None, executor: str = "events",
-        done: Callable[[Node], bool] | None = None) -> int:
-    """Init rclpy, build the node, spin until a stop signal or ``done(node)``; return the exit code.
+def _names(nodes: list) -> str:
+    """The process's node names for a message (one node: its name)."""
+    return "+".join(n.get_name() for n in nodes)
 
-    The exit code is the node's ``exit_code`` attribute (0 if it has none) after a normal end or a
-    stop signal; 2 if a parameter was rejected at start-up; 1 for any other start-up failure.
+
+def _executor_kind(nodes: list, default: str) -> str:
+    """The executor the nodes ask for (``executor_kind``; EXO_EXECUTOR overrides); nodes of one
+    process must agree."""
+    env = os.environ.get("EXO_EXECUTOR")
+    if env:
+        return env
+    kinds = {n.get_name(): n.executor_kind for n in nodes if getattr(n, "executor_kind", None)}
+    if len(set(kinds.values())) > 1:
+        raise ValueError(f"expected one executor for the nodes of one process, got {kinds}")
+    return next(iter(kinds.values()), default)
+
+
+def _loop(nodes: list):
+    """One iteration of the process's loop: the node's own ``spin(executor)`` (at most one node of
+    a process may have one), else one event."""
+    own = [n for n in nodes if getattr(n, "spin", None) is not None]
+    if len(own) > 1:
+        raise ValueError(f"expected at most one node with its own loop in a process, got {_names(own)}")
+    return own[0].spin if own else (lambda e: e.spin_once(timeout_sec=0.1))
+
+
+def run(node_factory: Union[NodeFactory, Composition], args: list[str] | None = None, executor: str = "events",
+        done: Callable[[Any], bool] | None = None) -> int:
+    """Init rclpy, build the node (or a :class:`Composition`'s nodes), spin until a stop signal or
+    ``done``; return the exit code.
+
+    ``done`` gets the node (a Composition: the tuple of its nodes). The exit code is the node's
+    ``exit_code`` attribute (0 if it has none; a Composition: the first non-zero one, in order)
+    after a normal end or a stop signal; 2 if a parameter was rejected at start-up; 1 for any other
+    start-up failure.
     """
+    composed = isinstance(node_factory, Composition)
+    factories: Sequence[NodeFactory] = node_factory.factories if composed else (node_factory,)
     stop.install()  # the entry point did already; harmless again (in-process use)
     argv = list(args if args is not None else sys.argv)
     user = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if "-h" in user or "--help" in user:
-        module = sys.modules.get(getattr(node_factory, "__module__", ""), None)
-        print((module.__doc__ if module is not None and module.__doc__ else "") +
+        docs = [sys.modules.get(getattr(f, "__module__", ""), None) for f in factories]
+        print("\n".join(m.__doc__ for m in docs if m is not None and m.__doc__) +
               "\nUsage: <executable> [--ros-args --params-file FILE -p name:=value ...]")
         return 0
     if stop.requested():
@@ -136,14 +200,26 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, executo
     if stop.requested():
         return 0
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    nodes: list[Node] = []
+    building: NodeFactory | None = factories[0]
     ex = None
     code = 0
+
+    def who() -> str:
+        return _name(None, building) if building is not None or not nodes else _names(nodes)
+
+    def exit_code() -> int:
+        return next((c for c in (getattr(n, "exit_code", 0) for n in nodes) if c), 0)
+
     try:
-        node = node_factory()
-        ex = make_executor(os.environ.get("EXO_EXECUTOR") or getattr(node, "executor_kind", executor))
-        ex.add_node(node)
-        spin = getattr(node, "spin", None) or (lambda e: e.spin_once(timeout_sec=0.1))
+        for building in factories:
+            nodes.append(building())
+        building = None  # every node is built: a later failure names them
+        built = tuple(nodes) if composed else nodes[0]
+        ex = make_executor(_executor_kind(nodes, executor))
+        for node in nodes:
+            ex.add_node(node)
+        spin = _loop(nodes)
         errors = 0
         while rclpy.ok() and not stop.requested():
             try:
@@ -155,34 +231,35 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, executo
                 if errors <= 5 or errors % 1000 == 0:
                     import traceback
 
-                    print(f"{_name(node)}: error in a callback ({errors} so far), going on: "
+                    print(f"{_names(nodes)}: error in a callback ({errors} so far), going on: "
                           f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}",
                           file=sys.stderr, flush=True)
-            if done is not None and done(node):
+            if done is not None and done(built):
                 break
-        code = getattr(node, "exit_code", 0)
+        code = exit_code()
     except ExternalShutdownException:
-        code = getattr(node, "exit_code", 0) if node is not None else 0
+        code = exit_code()
     except ParameterException as exc:
-        print(f"{_name(node, node_factory)}: cannot start: invalid parameter: {exc}".replace("\n", " "),
+        print(f"{who()}: cannot start: invalid parameter: {exc}".replace("\n", " "),
               file=sys.stderr, flush=True)
         code = 2
     except (ExoError, OSError, ValueError) as exc:
-        print(f"{_name(node, node_factory)}: cannot start: {exc}".replace("\n", " "), file=sys.stderr, flush=True)
+        print(f"{who()}: cannot start: {exc}".replace("\n", " "), file=sys.stderr, flush=True)
         code = 1
     except Exception as exc:  # noqa: BLE001 - an unexpected failure: the whole story
         import traceback
 
         traceback.print_exc()
-        print(f"{_name(node, node_factory)}: fatal: {exc}", file=sys.stderr, flush=True)
+        print(f"{who()}: fatal: {exc}", file=sys.stderr, flush=True)
         code = 1
     finally:
-        if node is not None:
+        for node in nodes:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
-            if rclpy.ok():
-                flush_publishers(node)
+        if nodes and rclpy.ok():
+            flush_publishers(nodes[0], FLUSH_TIMEOUT_S, *nodes[1:])
+        for node in nodes:
             if ex is not None:  # detach before destroying (a node still in an executor can block
                 try:            # its destruction in native code)
                     ex.remove_node(node)
