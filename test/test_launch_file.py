@@ -76,3 +76,37 @@ def test_defaults_round_trip(launch_module):
     for f in fields(RunChoices):
         text = launch_module._default_text(f.default)
         assert launch_module._value(text, kinds[f.name]) == f.default, f.name
+
+
+def test_launch_file_composes_the_plant_and_the_controller(launch_module):
+    """``compose:=true``: the recorder and the player as before, then one action for the plant and
+    the controller (exo-plant-controller, no name remap), with both config files and one run file
+    whose sections are each node's run parameters; the launch ends when that process exits."""
+    import yaml
+
+    from exo_bringup.nodes import CONTROLLER, PLANT_AND_CONTROLLER, PLAYER, RECORDER
+
+    desc = launch_module.generate_launch_description()
+    entities = desc.args[0]
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities if type(e).__name__ == "DeclareLaunchArgument"}
+    assert declared["compose"] == "False"
+    opaque = [e for e in entities if type(e).__name__ == "OpaqueFunction"][0]
+    context = {**declared, "compose": "true", "controller": "pd_g", "controller_subject": "P01"}
+    actions = opaque.kwargs["function"](context)
+    nodes = [a for a in actions if type(a).__name__ == "Node"]
+    want = run_parameters(RunChoices(controller="pd_g", controller_subject="P01", compose=True))
+    assert [n.kwargs.get("name") for n in nodes] == [RECORDER.node, PLAYER.node, None]
+    composed = nodes[-1]
+    assert (composed.kwargs["package"], composed.kwargs["executable"]) == (
+        PLANT_AND_CONTROLLER.package, PLANT_AND_CONTROLLER.executable)
+    *configs, run_file = composed.kwargs["parameters"]
+    assert [Path(c).name for c in configs] == [PLANT.params_file, CONTROLLER.params_file]
+    sections = yaml.safe_load(Path(run_file).read_text())
+    Path(run_file).unlink()
+    assert sections == {PLANT.node: {"ros__parameters": want[PLANT.node]},
+                        CONTROLLER.node: {"ros__parameters": want[CONTROLLER.node]}}
+    assert sections[CONTROLLER.node]["ros__parameters"]["subject"] == "P01"   # per node, not /**
+    handler = [a for a in actions if type(a).__name__ == "RegisterEventHandler"][0].args[0]
+    assert handler.kwargs["target_action"] is composed
+    with pytest.raises(ValueError, match="expected true or false"):
+        opaque.kwargs["function"]({**declared, "compose": "maybe"})

@@ -29,6 +29,7 @@ setup(
     entry_points={
         "console_scripts": [
             "exo-bringup = exo_bringup.entry:bringup",
+            "exo-plant-controller = exo_bringup.entry:plant_controller",
         ],
     },
 )

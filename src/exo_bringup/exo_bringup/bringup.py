@@ -1,7 +1,8 @@
 """``exo-bringup``: start the four nodes as separate processes, run, stop them in order, report.
 
 One run per requested controller: recorder, controller, gait player and plant simulator start
-as separate processes with the parameter files of ``config/`` (:mod:`exo_bringup.params_files`; plus ``--params-file`` extras and
+as separate processes (``--compose``: the plant and the controller in one process,
+``exo-plant-controller``, the recorder and the player separate) with the parameter files of ``config/`` (:mod:`exo_bringup.params_files`; plus ``--params-file`` extras and
 the command-line choices), on a ROS_DOMAIN_ID of their own with loopback-only discovery and a
 temporary log folder. Every option, parameter file and input file is checked first, against the
 nodes' own parameter tables (:mod:`exo_bringup.nodes`): a bad one is a one-line error naming the
@@ -27,6 +28,7 @@ Examples::
     exo-bringup                               # PD, PD+G and CT on the embedded default
     exo-bringup --controller ct --cycles 3 --subject P02 --speed 1.4
     exo-bringup --mode realtime --controller pd
+    exo-bringup --controller ct --compose     # the plant and the controller in one process
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ from exo_ros_common import stop
 from exo_sim.disturbances import ARMATURE_HELP
 from exo_ros_common.params import ParameterFileError, read_parameter_file
 
-from .nodes import BY_NAME, NODES, PLANT, RECORDER, STOP_ORDER, RunChoices, run_parameters
+from .nodes import BY_NAME, NODES, PLANT, RECORDER, STOP_ORDER, NodeProcess, RunChoices, processes, run_parameters
 from .params_files import params_file
 
 #: Plant exit codes (exo_sim.stepping).
@@ -65,10 +67,13 @@ class InputError(ValueError):
 
 @dataclass
 class NodeOutcome:
+    """How one node process ended (``name``: the process's; ``nodes``: the nodes it held)."""
+
     name: str
     code: int | None = None
     how: str = ""          # "finished", "SIGINT 0.12 s", "killed after 5 s", "died"
     log: Path | None = None
+    nodes: tuple[str, ...] = ()
 
 
 @dataclass
@@ -76,7 +81,7 @@ class RunResult:
     controller: str
     bag_dir: Path
     wall_s: float
-    nodes: dict = field(default_factory=dict)   # name -> NodeOutcome
+    nodes: dict = field(default_factory=dict)   # process name -> NodeOutcome
     interrupted: bool = False
     diverged: bool = False
     failures: list = field(default_factory=list)
@@ -86,7 +91,8 @@ class RunResult:
         return {n: o.code for n, o in self.nodes.items()}
 
     def describe(self) -> str:
-        order = [n for stage in STOP_ORDER for n in stage if n in self.nodes]
+        order = list(dict.fromkeys(p for stage in STOP_ORDER for n in stage for p, o in self.nodes.items()
+                                   if n in o.nodes))
         return ", ".join(f"{self.nodes[n].name} exit {self.nodes[n].code} ({self.nodes[n].how})" for n in order)
 
 
@@ -210,7 +216,7 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         controller_length_scale=tuple(args.controller_length_scale or ()),
         controller_inertia_scale=tuple(args.controller_inertia_scale or ()),
         controller_random_mismatch_percent=args.controller_random_mismatch,
-        controller_mismatch_seed=args.controller_mismatch_seed, bag_dir=str(bag_dir)))
+        controller_mismatch_seed=args.controller_mismatch_seed, bag_dir=str(bag_dir), compose=args.compose))
 
 
 def _mismatch(args):
@@ -260,27 +266,39 @@ def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
 
 
 class Graph:
-    """The node processes of one run; stopped in order (SIGKILL only as the last resort)."""
+    """The node processes of one run (each holding one or more nodes), keyed by process name;
+    stopped in order (SIGKILL only as the last resort)."""
 
     def __init__(self, env: dict, log_dir: Path, tag: str, stop_timeout: float):
         self.env, self.log_dir, self.tag, self.stop_timeout = env, log_dir, tag, stop_timeout
         self.procs: dict[str, subprocess.Popen] = {}
         self.outcomes: dict[str, NodeOutcome] = {}
 
-    def start(self, table, param_files: list[str]) -> None:
-        module, entry = table.module.split(":")
+    def start(self, process: NodeProcess, param_files: list[str]) -> None:
+        module, entry = process.module.split(":")
         cmd = [sys.executable, "-m", module, entry, "--ros-args"]
         for f in param_files:
             cmd += ["--params-file", f]
-        log = self.log_dir / f"{self.tag}_{table.node}.log"
+        log = self.log_dir / f"{self.tag}_{process.name}.log"
         with open(log, "w") as f:
-            self.procs[table.node] = subprocess.Popen(
+            self.procs[process.name] = subprocess.Popen(
                 cmd, stdout=f, stderr=subprocess.STDOUT, env=self.env, start_new_session=True,
                 preexec_fn=_child_setup if sys.platform == "linux" else None)
-        self.outcomes[table.node] = NodeOutcome(table.node, log=log)
+        self.outcomes[process.name] = NodeOutcome(process.name, log=log, nodes=process.node_names)
+
+    def process_of(self, node: str) -> str:
+        """The name of the process holding ``node`` (KeyError: none started)."""
+        for p, o in self.outcomes.items():
+            if node in o.nodes:
+                return p
+        raise KeyError(f"no process of node {node!r} started")
+
+    def outcome(self, node: str) -> NodeOutcome:
+        """The outcome of the process holding ``node``."""
+        return self.outcomes[self.process_of(node)]
 
     def poll(self) -> dict[str, int]:
-        """Nodes that have exited since the last call: name -> exit code."""
+        """Processes that have exited since the last call: process name -> exit code."""
         out = {}
         for name, p in self.procs.items():
             o = self.outcomes[name]
@@ -289,11 +307,12 @@ class Graph:
                 out[name] = p.returncode
         return out
 
-    def stop(self, *names: str) -> None:
-        """SIGINT to these nodes together, wait up to the stop timeout, SIGKILL as the last
-        resort (said so)."""
+    def stop(self, *nodes: str) -> None:
+        """SIGINT to the processes of these nodes together (a process once, whichever of its
+        nodes is named), wait up to the stop timeout, SIGKILL as the last resort (said so)."""
         t0 = time.monotonic()
         live = []
+        names = dict.fromkeys(p for p, o in self.outcomes.items() for n in nodes if n in o.nodes)
         for name in names:
             p, o = self.procs.get(name), self.outcomes.get(name)
             if p is None or o.code is not None:
@@ -312,7 +331,8 @@ class Graph:
                 o.code, o.how = -9, f"KILLED: no exit within {self.stop_timeout:g} s of SIGINT"
 
     def stop_all(self) -> None:
-        """In STOP_ORDER's stages: the plant, then the player and the controller, the recorder last."""
+        """In STOP_ORDER's stages: the plant, then the player and the controller, the recorder last
+        (a composed plant and controller: with the plant's stage)."""
         for stage in STOP_ORDER:
             self.stop(*stage)
 
@@ -347,21 +367,21 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
     graph = Graph(env, log_dir, controller, args.stop_timeout)
     result = RunResult(controller, bag_dir, 0.0, graph.outcomes)
     t0 = time.monotonic()
-    plant = PLANT.node
+    plant = next(p.name for p in processes(args.compose) if PLANT in p.nodes)
     try:
-        for table in NODES:
-            graph.start(table, [str(params_file(table.params_file)), *extra, str(run_params)])
-            if table is RECORDER:  # the recorder hears everything the others publish, from their start
+        for process in processes(args.compose):
+            graph.start(process, [*(str(params_file(t.params_file)) for t in process.nodes), *extra, str(run_params)])
+            if RECORDER in process.nodes:  # the recorder hears everything the others publish, from their start
                 _wait_recording(graph, args.timeout)
                 write_run_params()
-        (log_dir / f"{controller}_pids.txt").write_text(
-            "".join(f"{n}={p.pid}\n" for n, p in graph.procs.items()))
+        (log_dir / f"{controller}_pids.txt").write_text(  # node=PID (nodes of one process: the same PID)
+            "".join(f"{n}={graph.procs[p].pid}\n" for p, o in graph.outcomes.items() for n in o.nodes))
         deadline = time.monotonic() + args.timeout
         while True:
             dead = {n: c for n, c in graph.poll().items() if n != plant}
             for name, code in dead.items():
                 result.failures.append(f"{name} died during the run (exit {code})")
-            if dead and (RECORDER.node in dead or not _plant_started(graph)):
+            if dead and (graph.process_of(RECORDER.node) in dead or not _plant_started(graph)):
                 print(f"exo-bringup: {controller}: {', '.join(dead)} died "
                       f"{'before the run started' if not _plant_started(graph) else '(no recording)'}; "
                       f"stopping the run", file=sys.stderr, flush=True)
@@ -397,10 +417,10 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
 
 def _wait_recording(graph: Graph, timeout: float) -> None:
     """Until the recorder has subscribed (its log says so), it exits, a stop signal, or timeout."""
-    log = graph.outcomes[RECORDER.node].log
+    log = graph.outcome(RECORDER.node).log
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not stop.requested():
-        if graph.procs[RECORDER.node].poll() is not None:
+        if graph.procs[graph.process_of(RECORDER.node)].poll() is not None:
             return  # the main loop reports it
         try:
             if "recording " in log.read_text(errors="replace"):
@@ -412,7 +432,7 @@ def _wait_recording(graph: Graph, timeout: float) -> None:
 
 def _plant_started(graph: Graph) -> bool:
     """The plant has started stepping (its log says so)."""
-    log = graph.outcomes[PLANT.node].log
+    log = graph.outcome(PLANT.node).log
     try:
         return "event started" in log.read_text(errors="replace")
     except OSError:
@@ -483,6 +503,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-timeout", type=float, default=5.0,
                    help="s each node gets to exit after SIGINT before SIGKILL")
     p.add_argument("--no-analyze", action="store_true", help="only record, print counts")
+    p.add_argument("--compose", action="store_true",
+                   help="the plant and the controller in one process (exo-plant-controller: one executor, "
+                        "the same nodes, topics and QoS); the recorder and the gait player separate")
     return p
 
 

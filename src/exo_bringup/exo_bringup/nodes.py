@@ -5,6 +5,11 @@ Start order: the recorder first (it must hear everything), then the controller a
 player, the plant last (it starts stepping once everyone is connected). Stop order: the plant
 first (it ends the run), then the player and the controller, the recorder last (it takes what is
 still queued, then finishes the bag).
+
+Processes (:func:`processes`): one per node, or with ``compose`` the plant and the controller in
+one process (:data:`PLANT_AND_CONTROLLER`, ``exo-plant-controller``: manual composition on one
+executor). A process stops at the first stage that names one of its nodes, so the composed
+process stops with the plant, and the controller ends with it.
 """
 
 from __future__ import annotations
@@ -23,8 +28,54 @@ NODES: tuple[NodeParameters, ...] = (RECORDER, CONTROLLER, PLAYER, PLANT)
 #: Stop order, in stages (the nodes of a stage are stopped together).
 STOP_ORDER: tuple[tuple[str, ...], ...] = ((PLANT.node,), (PLAYER.node, CONTROLLER.node), (RECORDER.node,))
 BY_NAME = {n.node: n for n in NODES}
-__all__ = ["BY_NAME", "CONTROLLER", "NODES", "PLANT", "PLAYER", "RECORDER", "STOP_ORDER", "RunChoices",
-           "run_parameters"]
+__all__ = ["BY_NAME", "CONTROLLER", "NODES", "PLANT", "PLANT_AND_CONTROLLER", "PLAYER", "RECORDER", "STOP_ORDER",
+           "NodeProcess", "RunChoices", "processes", "run_parameters"]
+
+
+@dataclass(frozen=True)
+class NodeProcess:
+    """One process of the graph and the nodes it holds.
+
+    Attributes
+    ----------
+    name : str
+        The process's name (a single node's: the node's name; logs and outcomes are keyed by it).
+    executable, package : str
+        Console script / ``ros2 run`` executable and its package.
+    module : str
+        ``<pkg>.entry:<name>``: what ``python -m <pkg>.entry <name>`` runs.
+    nodes : tuple of NodeParameters
+        Its nodes, the lead first (the process ends with it).
+    """
+
+    name: str
+    executable: str
+    package: str
+    module: str
+    nodes: tuple[NodeParameters, ...]
+
+    @classmethod
+    def single(cls, table: NodeParameters) -> "NodeProcess":
+        """The process of one node (its own executable)."""
+        return cls(table.node, table.executable, table.package, table.module, (table,))
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        return tuple(t.node for t in self.nodes)
+
+
+#: The plant and the controller in one process (exo_bringup.composed, manual composition).
+PLANT_AND_CONTROLLER = NodeProcess("plant_simulator+exo_controller", "exo-plant-controller", "exo_bringup",
+                                   "exo_bringup.entry:plant_controller", (PLANT, CONTROLLER))
+
+
+def processes(compose: bool = False) -> tuple[NodeProcess, ...]:
+    """The graph's processes in start order: one per node, or (``compose``) the recorder, the gait
+    player, then the plant and the controller in one process (where the plant starts: last)."""
+    if not compose:
+        return tuple(NodeProcess.single(t) for t in NODES)
+    held = set(PLANT_AND_CONTROLLER.node_names)
+    return tuple(NodeProcess.single(t) for t in NODES if t.node not in held) + (PLANT_AND_CONTROLLER,)
 
 
 @dataclass(frozen=True)
@@ -43,6 +94,8 @@ class RunChoices:
     ``--velocity-estimate``. The ``controller_*`` mismatch fields are the controller's model mismatch
     (:class:`exo_control.mismatch.ModelMismatch`; scales: thigh, shank, foot, empty = 1 1 1; the
     random draw is the offline trial 0's), exo-experiment's options of the same names.
+    ``compose``: the plant and the controller in one process (:func:`processes`); no parameter
+    of any node changes.
     """
 
     controller: str = "ct"
@@ -73,11 +126,12 @@ class RunChoices:
     controller_random_mismatch_percent: float = 0.0
     controller_mismatch_seed: int = 0
     bag_dir: str = ""
+    compose: bool = False
 
     @classmethod
     def field_types(cls) -> dict[str, type]:
         """name -> the type a launch argument's text converts to."""
-        conv = {"str": str, "float": float, "int": int, "tuple": tuple}
+        conv = {"str": str, "float": float, "int": int, "tuple": tuple, "bool": bool}
         return {f.name: conv[f.type if isinstance(f.type, str) else f.type.__name__] for f in fields(cls)}
 
 
