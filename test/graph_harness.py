@@ -5,6 +5,8 @@ Each process: ``python -m <pkg>.entry <node> --ros-args --params-file config/<no
 so the whole group can be killed, the test's isolated environment (loopback discovery, the
 test's ROS_DOMAIN_ID, a log folder), and SIGINT / SIGTERM held pending across exec until the
 node's stop handlers are in (exo_ros_common.stop.block_for_child), as exo-bringup does.
+``plant_controller`` is the composed process (exo-plant-controller: the plant and the controller
+in one process), started with both nodes' config files and a section per node.
 
 Tests synchronise on what they observe (a line in a node's log, a message on a topic, an event,
 a file), never on sleeps: :func:`wait_for` polls a condition with a generous deadline that only
@@ -23,11 +25,14 @@ from pathlib import Path
 
 import yaml
 
-from exo_bringup.nodes import CONTROLLER, PLANT, PLAYER, RECORDER
+from exo_bringup.nodes import CONTROLLER, PLANT, PLANT_AND_CONTROLLER, PLAYER, RECORDER, NodeProcess
 from exo_bringup.params_files import params_file
 from exo_ros_common.stop import block_for_child
 
 NODES = {"recorder": RECORDER, "controller": CONTROLLER, "player": PLAYER, "plant": PLANT}
+#: What a test can start: each node alone, or the composed plant and controller.
+PROCESSES: dict[str, NodeProcess] = {**{k: NodeProcess.single(t) for k, t in NODES.items()},
+                                     "plant_controller": PLANT_AND_CONTROLLER}
 #: Upper bound of any wait in a graph test: only a hang reaches it (a busy machine is slow, not
 #: this slow).
 DEADLINE_S = 120.0
@@ -41,9 +46,11 @@ def ros_env(domain: int, tmp: Path) -> dict:
 
 
 def node_command(key: str, *param_files) -> list[str]:
-    table = NODES[key]
-    module, entry = table.module.split(":")
-    cmd = [sys.executable, "-m", module, entry, "--ros-args", "--params-file", str(params_file(table.params_file))]
+    process = PROCESSES[key]
+    module, entry = process.module.split(":")
+    cmd = [sys.executable, "-m", module, entry, "--ros-args"]
+    for t in process.nodes:
+        cmd += ["--params-file", str(params_file(t.params_file))]
     for f in param_files:
         cmd += ["--params-file", str(f)]
     return cmd
@@ -69,14 +76,20 @@ class Graph:
         self.tmp = tmp
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def start(self, key: str, name: str | None = None, **params) -> subprocess.Popen:
+    def start(self, key: str, name: str | None = None, per_node: dict[str, dict] | None = None,
+              **params) -> subprocess.Popen:
+        """Start the process ``key`` (a node of :data:`NODES` with ``params``, or ``plant_controller``
+        with ``per_node``: node key -> its parameters)."""
         name = name or key
         if key == "player" and "wait_for_topics" not in params:
             # the first samples must reach the plant and the controller (and a recorder, if any)
             n = 2 + any(k == "recorder" or k.startswith("recorder") for k in self.procs)
             params["wait_for_topics"] = [f"/desired_joint_states={n}"]
         over = self.tmp / f"{name}_params.yaml"
-        over.write_text(yaml.safe_dump({NODES[key].node: {"ros__parameters": params}}))
+        if per_node is None:  # a node alone: its parameters; a composed process: each node's config
+            per_node = {key: params} if key in NODES else {k: {} for k, t in NODES.items() if t in PROCESSES[key].nodes}
+        sections = {NODES[k].node: v for k, v in per_node.items()}
+        over.write_text(yaml.safe_dump({node: {"ros__parameters": v} for node, v in sections.items()}))
         log = open(self.tmp / f"{name}.log", "w")
         p = subprocess.Popen(node_command(key, over), stdout=log, stderr=subprocess.STDOUT, env=self.env,
                              start_new_session=True, preexec_fn=block_for_child)

@@ -44,17 +44,24 @@ def stamp_of(msg):
     return s.sec * 10 ** 9 + s.nanosec
 
 
-def test_switch_law_at_run_time(tmp_path, ros_domain):
+@pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
+def test_switch_law_at_run_time(tmp_path, ros_domain, composed):
+    """The ``controller`` parameter switches the law once, for good, from the next state; invalid
+    values are rejected with a reason. ``composed``: the controller in one process with the plant
+    (exo-plant-controller), reached by its name as before."""
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import JointState
 
     bag = tmp_path / "bag"
+    ctrl = {"controller": "pd", "reference_mode": "exact"}  # the laws classified below exactly
     with Graph(ros_domain, tmp_path) as g:
         g.start("recorder", bag_dir=str(bag))
-        g.start("controller", controller="pd", reference_mode="exact")  # the laws classified below exactly
+        if not composed:
+            g.start("controller", **ctrl)
         g.start("player", cycles=20)
-        g.start("plant")
+        plant = "plant_controller" if composed else "plant"
+        g.start(plant, per_node={"plant": {}, "controller": ctrl} if composed else None)
         results = {}
         commands = []
         with client_node(ros_domain, "test_param_client") as (node, ex):
@@ -72,8 +79,8 @@ def test_switch_law_at_run_time(tmp_path, ros_domain):
             results["bad_type"] = call(5)
             results["ok"] = call("ct")
             seen_at_switch = len(commands)
-        assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")
-        for key in ("player", "controller", "recorder"):
+        assert g.procs[plant].wait(timeout=DEADLINE_S) == 0, g.log(plant)
+        for key in ("player", "recorder") if composed else ("player", "controller", "recorder"):
             code, took = g.stop(key)
             assert code == 0, g.log(key)
     assert not results["bad_name"].successful

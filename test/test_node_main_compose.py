@@ -1,0 +1,118 @@
+"""exo_ros_common.node_main.run with a Composition (several nodes in one process): one executor
+serves every node; on the way out the nodes are closed, then destroyed, in order; the exit code
+is the first non-zero of the nodes, in order; a node that fails to build is named, and the nodes
+built before it are destroyed; two nodes with their own loops are refused.
+
+Each case runs in a child process (run() installs the stop handlers of a node process)."""
+
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+CHILD = """
+import sys
+from types import SimpleNamespace
+
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from exo_ros_common.node_main import Composition, run
+
+events = []
+
+
+class Recording(Node):
+    NAME = ""
+
+    def __init__(self):
+        super().__init__(self.NAME)
+        self.ticks = 0
+        self.pub = self.create_publisher(String, "/compose_test", 10)
+        self.create_timer(0.01, self.tick)
+
+    def tick(self):
+        self.ticks += 1
+
+    def close(self):
+        events.append(f"close {self.get_name()} after {'some' if self.ticks else 'no'} ticks")
+
+    def destroy_node(self):
+        events.append(f"destroy {self.get_name()}")
+        return super().destroy_node()
+
+
+class Lead(Recording):
+    NAME = "lead"
+    exit_code = 0
+
+    def tick(self):
+        super().tick()
+        if self.ticks >= 5:
+            self.exit_code = 3
+
+
+class Follower(Recording):
+    NAME = "follower"
+    exit_code = 4   # not the process's: the lead's comes first
+
+
+class Looping(Recording):
+    NAME = "looping"
+
+    def spin(self, executor):
+        executor.spin_once(timeout_sec=0.1)
+
+
+class OtherLooping(Looping):
+    NAME = "other_looping"
+
+
+class Broken:
+    PARAMETERS = SimpleNamespace(node="broken")
+
+    def __init__(self):
+        raise ValueError("expected a working node, got none")
+
+
+cases = {
+    "ok": (Composition((Lead, Follower)), lambda nodes: nodes[0].exit_code == 3 and nodes[1].ticks > 0),
+    "broken": (Composition((Lead, Broken)), None),
+    "two_loops": (Composition((Looping, OtherLooping)), None),
+}
+factory, done = cases[sys.argv[1]]
+code = run(factory, ["child"], done=done)
+print(repr(events))
+print(f"code {code}")
+"""
+
+
+def _child(case: str) -> tuple[list[str], int, str]:
+    p = subprocess.run([sys.executable, "-c", CHILD, case], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    return eval(lines[-2]), int(lines[-1].split()[1]), p.stderr  # noqa: S307 - our own repr
+
+
+def test_composed_nodes_share_the_executor_and_end_in_order():
+    events, code, err = _child("ok")
+    assert events == ["close lead after some ticks", "close follower after some ticks", "destroy lead",
+                      "destroy follower"], err
+    assert code == 3  # the lead's exit code, although the follower's is 4
+
+
+def test_a_node_that_fails_to_build_is_named_and_the_built_ones_are_destroyed():
+    events, code, err = _child("broken")
+    assert code == 1
+    assert "broken: cannot start: expected a working node, got none" in err
+    assert events == ["close lead after no ticks", "destroy lead"]
+
+
+def test_two_nodes_with_their_own_loops_are_refused():
+    events, code, err = _child("two_loops")
+    assert code == 1
+    assert "looping+other_looping: cannot start: expected at most one node with its own loop" in err
+    assert events == ["close looping after no ticks", "close other_looping after no ticks", "destroy looping",
+                      "destroy other_looping"]
