@@ -14,6 +14,10 @@ Measured on the four separate node processes of ``exo-bringup`` (loopback DDS, E
   with each such variable and once as is, interleaved, for before/after in the same run (for
   example ``EXO_SPIN_LOOP=once``, the main loop before it served a slice of events per
   iteration, or ``PYTHONPATH=<a checkout's src/* folders, joined by :>`` for older code);
+- with ``--compose``: every lock-step run done once more with the plant and the controller in one
+  process (``exo-bringup --compose``: manual composition on one EventsExecutor), interleaved with
+  the separate-process runs and the ping-pong (the composed process's CPU is one figure,
+  ``plant_simulator+exo_controller``);
 - real time (computed torque and PD at 1 kHz, optionally under ``../shared/tools/under-load``):
   achieved rate, period error, periods caught up, safe-torque periods, stalls (count, longest),
   state-to-command latency, divergences, the calibration's verdict, from each run's events.
@@ -22,7 +26,7 @@ On a shared machine absolute numbers mean little: read the ratio to the ping-pon
 run, and the load average printed with it.
 
 Usage: ``python bench/bench_graph.py [--cycles N] [--lockstep-runs R] [--realtime-runs K]
-[--profile] [--compare-env VAR=VALUE]``; under load:
+[--profile] [--compare-env VAR=VALUE] [--compose]``; under load:
 ``../shared/tools/under-load .venv/bin/python bench/bench_graph.py --lockstep-runs 0 --realtime-runs 10``.
 """
 
@@ -149,13 +153,27 @@ SPY_RATE_HZ = 400
 SPY_SECONDS = 4
 
 
+def _processes(pids: Path) -> dict[str, int]:
+    """``<law>_pids.txt`` (node=PID lines) as process name -> PID (the nodes of one process joined
+    by ``+``, as exo-bringup names it)."""
+    nodes: dict[int, list[str]] = {}
+    for line in pids.read_text().split():
+        name, pid = line.split("=")
+        nodes.setdefault(int(pid), []).append(name)
+    order = ("plant_simulator", "exo_controller")  # a composed process's name: the lead first
+    return {"+".join(sorted(n, key=lambda x: order.index(x) if x in order else len(order))): pid
+            for pid, n in nodes.items()}
+
+
 def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | None = None,
-            profile: bool = False) -> tuple[Path, dict, dict, dict]:
-    """One exo-bringup run as a subprocess; (bag, CPU seconds per node process, CPU seconds per
-    node and thread group, py-spy files per node)."""
+            profile: bool = False, compose: bool = False) -> tuple[Path, dict, dict, dict]:
+    """One exo-bringup run as a subprocess (``compose``: the plant and the controller in one
+    process); (bag, CPU seconds per node process, CPU seconds per process and thread group,
+    py-spy files per process)."""
     out = Path(tempfile.mkdtemp(prefix="exo_bench_graph_"))
     cmd = [sys.executable, "-m", "exo_bringup.entry", "bringup", "--controller", law, "--mode", mode,
-           "--control-rate", str(rate), "--cycles", str(cycles), "--bag-dir", str(out), "--no-analyze"]
+           "--control-rate", str(rate), "--cycles", str(cycles), "--bag-dir", str(out), "--no-analyze",
+           *(["--compose"] if compose else [])]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env={**os.environ, **(env_extra or {})})
     first = p.stdout.readline()
@@ -170,11 +188,10 @@ def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | Non
     def sample():  # CPU of each node from the plant's start of stepping to its last reading
         while p.poll() is None:
             pids = logs / f"{law}_pids.txt" if logs else None
-            plant_log = logs / f"{law}_plant_simulator.log" if logs else None
+            plant_log = next(iter(sorted(logs.glob(f"{law}_plant_simulator*.log"))), None) if logs else None
             started = bool(plant_log and plant_log.exists() and "event started" in plant_log.read_text())
             if pids and pids.exists() and started:
-                for line in pids.read_text().split():
-                    name, pid = line.split("=")
+                for name, pid in _processes(pids).items():
                     v = _cpu_s(int(pid))
                     th = _threads_cpu_s(int(pid))
                     if v is None or not th:
@@ -187,7 +204,7 @@ def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | Non
                         spies[name] = out / f"spy_{name}.txt"
                         spy_procs.append(subprocess.Popen(
                             [_py_spy(), "record", "--gil", "-r", str(SPY_RATE_HZ), "-d", str(int(SPY_SECONDS)),
-                             "-f", "raw", "-o", str(spies[name]), "-p", pid],
+                             "-f", "raw", "-o", str(spies[name]), "-p", str(pid)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
             time.sleep(0.01)
 
@@ -223,18 +240,22 @@ def _load() -> str:
 
 
 def lockstep(args) -> None:
-    variants = []
+    variants = []  # (name, environment, composed)
     for i, spec in enumerate(args.compare_env or []):
         var, _, value = spec.partition("=")
-        variants.append((f"[{i + 1}] {var}={value}", {var: value}))
-    variants.append(("as is", {}))
-    res = {name: {"ref": [], "rates": [], "cpus": [], "threads": [], "ops": []} for name, _ in variants}
-    print(f"lock-step, 4 processes, CT, {args.cycles} cycles x {args.lockstep_runs} runs; {_load()}", flush=True)
+        variants.append((f"[{i + 1}] {var}={value}", {var: value}, False))
+    variants.append(("as is", {}, False))
+    if args.compose:
+        variants.append(("composed: plant + controller in one process (--compose)", {}, True))
+    res = {name: {"ref": [], "rates": [], "cpus": [], "threads": [], "ops": [], "loads": []}
+           for name, _, _ in variants}
+    print(f"lock-step, CT, {args.cycles} cycles x {args.lockstep_runs} runs; {_load()}", flush=True)
     for _ in range(args.lockstep_runs):  # interleaved, so every variant sees the same machine
-        for name, env in variants:
+        for name, env, composed in variants:
             r = res[name]
             r["ref"].append(pingpong(3000, env))
-            bag, cpu, threads, spies = one_run("lockstep", 1000.0, args.cycles, "ct", env, args.profile)
+            bag, cpu, threads, spies = one_run("lockstep", 1000.0, args.cycles, "ct", env, args.profile, composed)
+            r["loads"].append(os.getloadavg()[0])
             fin = finished(bag)
             steps, rate = fin["steps"], fin["steps_per_wall_s"]
             r["rates"].append(rate)
@@ -242,10 +263,10 @@ def lockstep(args) -> None:
             r["threads"].append({k: {g: v / steps * 1e6 for g, v in th.items()} for k, th in threads.items()})
             r["ops"].append({k: spy_shares(f) for k, f in spies.items()})
     print(f"  ({_load()} at the end)")
-    for name, _ in variants:
+    for name, _, _ in variants:
         r = res[name]
         ratios = [g / p for g, p in zip(r["rates"], r["ref"])]
-        print(f"{name}:")
+        print(f"{name}: (1-min load average after each run: {', '.join(f'{x:.1f}' for x in r['loads'])})")
         print(f"  lock-step {statistics.median(r['rates']):.0f} steps/s median (min {min(r['rates']):.0f}, "
               f"max {max(r['rates']):.0f}); minimal 2-process ping-pong, same loop and QoS, same run: "
               f"{statistics.median(r['ref']):.0f} round trips/s; ratio graph / ping-pong "
@@ -278,6 +299,9 @@ def main() -> None:
     ap.add_argument("--lockstep-runs", type=int, default=3)
     ap.add_argument("--realtime-runs", type=int, default=1, help="per law (CT and PD, 1 kHz)")
     ap.add_argument("--profile", action="store_true", help="py-spy each node: main-thread time per operation")
+    ap.add_argument("--compose", action="store_true",
+                    help="also run every lock-step run with the plant and the controller in one process "
+                         "(exo-bringup --compose), interleaved")
     ap.add_argument("--compare-env", metavar="VAR=VALUE", action="append",
                     help="also run every lock-step run and ping-pong with this variable set (interleaved; "
                          "repeatable: one variant each)")
