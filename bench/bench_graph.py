@@ -250,12 +250,16 @@ def lockstep(args) -> None:
     res = {name: {"ref": [], "rates": [], "cpus": [], "threads": [], "ops": [], "loads": []}
            for name, _, _ in variants}
     print(f"lock-step, CT, {args.cycles} cycles x {args.lockstep_runs} runs; {_load()}", flush=True)
-    for _ in range(args.lockstep_runs):  # interleaved, so every variant sees the same machine
-        for name, env, composed in variants:
+    for i in range(args.lockstep_runs):  # interleaved, so every variant sees the same machine
+        k = i % len(variants)  # each round starts with another variant (no fixed order effect)
+        for name, env, composed in variants[k:] + variants[:k]:
             r = res[name]
-            r["ref"].append(pingpong(3000, env))
+            before = pingpong(3000, env)
             bag, cpu, threads, spies = one_run("lockstep", 1000.0, args.cycles, "ct", env, args.profile, composed)
             r["loads"].append(os.getloadavg()[0])
+            # the run's reference: the ping-pongs just before and just after it (the machine's
+            # other load moves the ping-pong 2x within minutes)
+            r["ref"].append((before + pingpong(3000, env)) / 2)
             fin = finished(bag)
             steps, rate = fin["steps"], fin["steps_per_wall_s"]
             r["rates"].append(rate)
@@ -263,6 +267,9 @@ def lockstep(args) -> None:
             r["threads"].append({k: {g: v / steps * 1e6 for g, v in th.items()} for k, th in threads.items()})
             r["ops"].append({k: spy_shares(f) for k, f in spies.items()})
     print(f"  ({_load()} at the end)")
+    pooled = statistics.median(x for name, _, _ in variants for x in res[name]["ref"])
+    print(f"ping-pong over the whole series: {pooled:.0f} round trips/s median (each run's reference below: the "
+          f"mean of the ping-pongs just before and after it)")
     for name, _, _ in variants:
         r = res[name]
         ratios = [g / p for g, p in zip(r["rates"], r["ref"])]
@@ -270,7 +277,8 @@ def lockstep(args) -> None:
         print(f"  lock-step {statistics.median(r['rates']):.0f} steps/s median (min {min(r['rates']):.0f}, "
               f"max {max(r['rates']):.0f}); minimal 2-process ping-pong, same loop and QoS, same run: "
               f"{statistics.median(r['ref']):.0f} round trips/s; ratio graph / ping-pong "
-              f"{statistics.median(ratios):.2f} median (per run: {', '.join(f'{x:.2f}' for x in ratios)})")
+              f"{statistics.median(ratios):.2f} median (per run: {', '.join(f'{x:.2f}' for x in ratios)}); "
+              f"to the series' ping-pong {statistics.median(r['rates']) / pooled:.2f}")
         names = sorted({k for c in r["cpus"] for k in c})
         print("  CPU per step, us (median over runs; from the start of stepping to the end, 10 ms "
               "sampling, clock ticks of 10 ms): " +
