@@ -8,7 +8,8 @@ controller: test_graph_control.py, parametrised.)
 Every wait is on an observed fact (a process exit, a file); delays come from a seeded generator."""
 
 import signal
-import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -27,6 +28,23 @@ pytestmark = pytest.mark.ros
 #: and stop, parameter events during discovery, depend on timing).
 STEP_TOPICS = ("/joint_states", "/exo_controller/commands", "/exo_controller/controller_state", "/clock",
                "/desired_joint_states")
+
+
+@dataclass(frozen=True)
+class _Shot:
+    """A stop signal for one process of a round: which, what, how long after exec (s)."""
+
+    key: str
+    sig: signal.Signals
+    delay: float
+
+
+def _shoot(g: Graph, shot: _Shot) -> tuple[_Shot, int | None, float, str]:
+    """Signal the process after the shot's delay; (shot, exit code, s from signal to exit, its log)."""
+    out = {}
+    _signal_later(g.procs[shot.key], shot.delay, shot.sig, out, shot.key)
+    code, took, _, _ = out[shot.key]
+    return shot, code, took, g.log(shot.key)
 
 
 @pytest.fixture(scope="module")
@@ -103,32 +121,23 @@ def test_signals_at_random_moments_stop_the_composed_process_cleanly(tmp_path, r
     for r in range(ROUNDS):
         rd = tmp_path / f"round{r}"
         rd.mkdir()
-        with Graph(ros_domain, rd) as g:
+        with Graph(ros_domain, rd) as g, ThreadPoolExecutor(3) as pool:
             g.start("recorder", bag_dir=str(rd / "bag"))
             g.start("player", cycles=50)
             g.start("plant_controller")
-            out = {}
-            threads = []
-            for key, p in g.procs.items():
-                sig = signal.SIGINT if rng.random() < 0.5 else signal.SIGTERM
-                t = threading.Thread(target=_signal_later, args=(p, float(rng.uniform(0, 1.5)), sig, out, key))
-                threads.append(t)
-                t.start()
-            if r % 5 == 4:
-                threads[-1].join()  # the composed process signalled once: now a second signal to the rest
+            shots = [_Shot(key, signal.SIGINT if rng.random() < 0.5 else signal.SIGTERM, float(rng.uniform(0, 1.5)))
+                     for key in g.procs]
+            pending = {shot.key: pool.submit(_shoot, g, shot) for shot in shots}
+            if r % 5 == 4:  # once the composed process is gone, a second signal to whatever still stops
+                pending["plant_controller"].result()
                 for p in g.procs.values():
                     if p.poll() is None:
                         p.send_signal(signal.SIGTERM)
-            for t in threads:
-                t.join()
-            for key, (code, took, delay, sig) in out.items():
-                log = g.log(key)
-                if code != 0 or took > STOP_WITHIN_S or "Traceback" in log:
-                    failures.append(f"round {r} {key}: {signal.Signals(sig).name} at {delay:.2f} s -> exit "
-                                    f"{code} after {took:.2f} s\n{log[-1500:]}")
-            bad = _bag_ok(rd / "bag")
-            if bad:
-                failures.append(f"round {r}: {bad}")
+            ended = [f.result() for f in pending.values()]
+        failures += [f"round {r} {shot.key}: {shot.sig.name} at {shot.delay:.2f} s -> exit {code} after {took:.2f} s"
+                     f"\n{log[-1500:]}" for shot, code, took, log in ended
+                     if code != 0 or took > STOP_WITHIN_S or "Traceback" in log]
+        failures += [f"round {r}: {bad}" for bad in [_bag_ok(rd / "bag")] if bad]
     assert not failures, "\n".join(failures)
 
 
