@@ -10,7 +10,8 @@ option or file, node and parameter, and nothing is started (exit code 2).
 
 The plant steps once everyone is connected and exits when the requested cycles are done; then
 the gait player, the controller and, last, the recorder (which takes what is still queued and
-finishes the bag) are stopped with SIGINT, each waited for; SIGKILL only after ``--stop-timeout``
+finishes the bag) are stopped with SIGINT, each waited for (with ``--compose`` the controller has
+ended with the plant, in its process); SIGKILL only after ``--stop-timeout``
 seconds, and said so. If the controller dies during a run the plant goes on with the safe
 torque to the end of the run (recorded); a recorder that dies is reported too. SIGINT or
 SIGTERM to exo-bringup stops the nodes the same way (plant first, recorder last).
