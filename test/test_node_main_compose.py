@@ -116,3 +116,26 @@ def test_two_nodes_with_their_own_loops_are_refused():
     assert "looping+other_looping: cannot start: expected at most one node with its own loop" in err
     assert events == ["close looping after no ticks", "close other_looping after no ticks", "destroy looping",
                       "destroy other_looping"]
+
+
+def test_flush_waits_for_the_latched_publishers_first():
+    """The events (transient local) are flushed before the streams, whose backlog to a recorder
+    catching up could take the whole budget (a real-time bag once lacked the plant's finished)."""
+    from types import SimpleNamespace
+
+    from rclpy.qos import DurabilityPolicy
+
+    from exo_ros_common.node_main import flush_publishers
+
+    calls = []
+
+    def pub(name, durability):
+        return SimpleNamespace(qos_profile=SimpleNamespace(durability=durability),
+                               wait_for_all_acked=lambda timeout, name=name: calls.append(name) or True)
+
+    a = SimpleNamespace(publishers=[pub("clock", DurabilityPolicy.VOLATILE), pub("state", DurabilityPolicy.VOLATILE),
+                                    pub("events", DurabilityPolicy.TRANSIENT_LOCAL)])
+    b = SimpleNamespace(publishers=[pub("commands", DurabilityPolicy.VOLATILE),
+                                    pub("law_events", DurabilityPolicy.TRANSIENT_LOCAL)])
+    flush_publishers(a, 1.0, b)
+    assert calls == ["events", "law_events", "clock", "state", "commands"]

@@ -38,6 +38,7 @@ from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from exo_dynamics.errors import ExoError
@@ -103,12 +104,17 @@ def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S, *more: Node
     :data:`STOP_FLUSH_BUDGET_S` after it, so that the whole stop fits its 2 s on a loaded machine).
 
     ``more`` nodes (a composed process) are flushed after ``node``, within the same deadline.
+    The latched (transient-local) publishers go first: the events, few and what a bag must hold
+    (the plant's ``finished``), are not kept waiting behind a stream's backlog to a recorder that
+    is catching up, which can take the whole budget.
     """
     deadline = time.monotonic() + timeout_s
     since = stop.since_signal()
     if since is not None:
         deadline = min(deadline, time.monotonic() + max(0.0, STOP_FLUSH_BUDGET_S - since))
-    for pub in [p for n in (node, *more) for p in list(n.publishers)]:
+    pubs = [p for n in (node, *more) for p in list(n.publishers)]
+    latched = [p for p in pubs if _latched(p)]
+    for pub in latched + [p for p in pubs if p not in latched]:
         left = deadline - time.monotonic()
         if left <= 0:
             return
@@ -116,6 +122,13 @@ def flush_publishers(node: Node, timeout_s: float = FLUSH_TIMEOUT_S, *more: Node
             pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         except Exception:  # noqa: BLE001 - best effort on the way out (a destroyed publisher)
             pass
+
+
+def _latched(pub) -> bool:
+    try:
+        return pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    except Exception:  # noqa: BLE001 - a destroyed publisher: no order to keep
+        return False
 
 
 NodeFactory = Callable[[], Node]
