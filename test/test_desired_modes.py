@@ -279,3 +279,20 @@ def test_follower_refuses_a_missing_reference():
         StreamFollower(ReferenceMode.EXACT)
     with pytest.raises(ParameterError, match="stream_timeout_s: expected a finite number of seconds >= 0"):
         StreamFollower(ReferenceMode.HERMITE, stream_timeout_s=-1)
+
+
+def test_follower_answers_a_waiting_state_once_the_stream_has_no_publisher():
+    """Lock-step with a dead player: nothing supersedes the waiting state, so the publisher's
+    departure makes it late (held within the timeout, then lost); a new sample undoes it."""
+    from exo_control.desired import Wait
+
+    f, ref, s = _follower_with(3, timeout=0.05)     # samples at 0, 10, 20 ms
+    assert f.at(21_000_000) is Wait.FOR_SAMPLES
+    f.source_gone()
+    held = f.at(21_000_000)                          # the same state, answered on the newest sample
+    assert held.held and np.array_equal(held.q, s.q[2]) and f.take_events() == []
+    assert f.at(71_000_000) is Wait.STREAM_LOST
+    assert [k for k, _ in f.take_events()] == ["desired_stream_lost"]
+    f.push(30_000_000, s.q[3], s.qd[3])              # a publisher again: samples cover, waiting is back
+    assert not f.at(25_000_000).held
+    assert f.at(35_000_000) is Wait.FOR_SAMPLES

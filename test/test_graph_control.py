@@ -160,11 +160,12 @@ def test_dead_controller_gets_safe_torque_to_the_end(tmp_path, ros_domain):
 
 
 def test_dead_player_hold_then_safe_torque(tmp_path, ros_domain):
-    """The desired stream stops mid-run (the gait player is killed): the controller, alive, waits
-    for samples, so the plant waits its bound for a live controller (live_command_timeout_s, short
-    here), then goes on with the safe torque; the controller tracks the newest sample held for
-    stream_timeout_s, then stops commanding (desired_stream_lost); the plant runs on its safe
-    torque to the end of the run; everything is in the bag."""
+    """The desired stream stops mid-run (the gait player is killed): the controller sees the
+    stream's publisher leave, so it does not wait for samples that will never come (the plant
+    would wait its 30 s bound for a live controller): it tracks the newest sample held for
+    stream_timeout_s, then stops commanding (desired_stream_lost); the plant, told so, goes on
+    with the safe torque after command_timeout_s and runs on it to the end of the run;
+    everything is in the bag."""
     from sensor_msgs.msg import JointState
 
     bag = tmp_path / "bag"
@@ -175,7 +176,7 @@ def test_dead_player_hold_then_safe_torque(tmp_path, ros_domain):
         g.start("controller", stream_timeout_s=0.05)
         g.start("player", cycles=2)
         spin_until(ex, lambda: sub.get_publisher_count() >= 1, "the test to hear the controller")
-        g.start("plant", command_timeout_s=0.3, live_command_timeout_s=2.0)
+        g.start("plant", command_timeout_s=0.3)  # live_command_timeout_s: its default, 30 s
         spin_until(ex, lambda: len(commands) >= 100, "100 commands")
         g.stop("player", signal.SIGKILL)
         assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")
@@ -184,6 +185,9 @@ def test_dead_player_hold_then_safe_torque(tmp_path, ros_domain):
     run = load_bag(bag)
     kinds = [e["event"] for e in run.events]
     assert "desired_stream_lost" in kinds and "command_timeout" in kinds and kinds.count("finished") == 1
+    timeout = next(e for e in run.events if e["event"] == "command_timeout")
+    assert timeout["controller_alive"] is False       # the controller said so: no wait for a live one
+    assert kinds.index("desired_stream_lost") < kinds.index("command_timeout")
     summary = [e for e in run.events if e["event"] == "controller_summary"][-1]
     assert summary["unanswered_states"] >= 1
     assert any(p.startswith("the controller lost the desired stream at t = ") for p in run.problems)

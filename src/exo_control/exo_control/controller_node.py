@@ -23,7 +23,9 @@ have not arrived yet waits for them (the lock-step plant waits for its answer: r
 state arrives while one waits (real time: the stream is late), the waiting one is dropped and
 the new one, and every later one until samples cover the states again, is answered at once on
 the newest sample held (q_d, qd_d of that sample, qdd_d = 0; ``header.frame_id =
-"desired_hold"`` on the command, :class:`exo_ros_common.frames.Frame`) for at most ``stream_timeout_s`` past it;
+"desired_hold"`` on the command, :class:`exo_ros_common.frames.Frame`) for at most ``stream_timeout_s`` past it.
+So is a waiting state when the stream's last publisher leaves (a dead gait player: the samples
+will never come, and in lock-step nothing else would end the wait);
 beyond that no command is published (the plant applies its safe torque) and a
 ``desired_stream_lost`` event is recorded, then ``desired_stream_resumed`` when samples cover the
 states again. Samples out of order or duplicated, with unknown or missing joint names, or not
@@ -69,6 +71,7 @@ import math
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, String
@@ -155,7 +158,8 @@ class Controller(Node):
         self.alive_pub = self.create_publisher(Empty, controller_alive_topic(name), ALIVE_QOS)
         self.alive_pub.publish(Empty())
         self.desired_decoder = JointStateDecoder()
-        self.create_subscription(JointState, DESIRED, self.on_desired, DESIRED_QOS, raw=True)
+        self.create_subscription(JointState, DESIRED, self.on_desired, DESIRED_QOS, raw=True,
+                                 event_callbacks=SubscriptionEventCallbacks(matched=self.on_desired_matched))
         # the latest state only: after a stall the controller answers the current state, never
         # a backlog of stale ones (the plant would drop them)
         self.decoder = JointStateDecoder()
@@ -207,6 +211,17 @@ class Controller(Node):
         data = self.queue.take()
         if data is not None:
             self.on_state(data)
+
+    def on_desired_matched(self, info) -> None:
+        """The desired stream's publishers changed: when the last one leaves, a state waiting for
+        its samples is answered as late (held, then lost: :meth:`StreamFollower.source_gone`)."""
+        if info.current_count > 0:
+            return
+        self.follower.source_gone()
+        if self.retry is None:  # (the start gate's retry, when open, takes the pending state itself)
+            data = self.queue.take()
+            if data is not None:
+                self.on_state(data)
 
     # ------------------------------------------------------------------ states
     def on_state(self, data: bytes) -> None:

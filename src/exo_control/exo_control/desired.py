@@ -477,9 +477,12 @@ class StreamFollower:
     ``exact`` / ``hold`` from ``reference``, phase 0 at the first sample). When the samples a
     state needs are missing it returns :attr:`Wait.FOR_SAMPLES` (keep the state; in lock-step
     nothing moves until they arrive, so a run is deterministic) unless the caller says the state
-    ``superseded`` a waiting one (time is moving on without us: the stream is late). From then on,
-    until samples cover the states again, each state is answered at once on the newest sample held
-    (``held``), for at most ``stream_timeout_s`` past it; beyond, :attr:`Wait.STREAM_LOST`.
+    ``superseded`` a waiting one (time is moving on without us: the stream is late), or the
+    stream's publisher is gone (:meth:`source_gone`: the samples will never come; in lock-step
+    nothing supersedes a waiting state, so without this a dead player would hold the run until
+    the plant's bound for a live controller). From then on, until samples cover the states
+    again, each state is answered at once on the newest sample held (``held``), for at most
+    ``stream_timeout_s`` past it; beyond, :attr:`Wait.STREAM_LOST`.
     Transitions are queued as events (:meth:`take_events`): ``desired_stream_lost``,
     ``desired_stream_resumed``.
 
@@ -503,6 +506,7 @@ class StreamFollower:
         self.timeout_ns = int(round(stream_timeout_s * 1e9))
         self.late = False      # answering at once on held samples
         self.lost = False      # past the timeout: no command
+        self.gone = False      # the stream's publisher left (until a sample arrives again)
         self.held = 0
         self.unanswered = 0
         self._events: list[tuple[str, dict]] = []
@@ -510,6 +514,12 @@ class StreamFollower:
     def push(self, stamp_ns: int, q, qd) -> None:
         """One sample (raises :class:`SampleRejected`, see :meth:`StreamBuffer.push`)."""
         self.buffer.push(stamp_ns, q, qd)
+        self.gone = False
+
+    def source_gone(self) -> None:
+        """The stream has no publisher any more: a state waiting for samples is late, not waiting
+        (the next :meth:`at` holds or loses it). A sample arriving again undoes it."""
+        self.gone = True
 
     def _lookup(self, ns: int):
         t = self.buffer.time_of(ns)
@@ -524,7 +534,7 @@ class StreamFollower:
         try:
             q, qd, qdd, t = self._lookup(stamp_ns)
         except SampleNotAvailable:
-            if not (superseded or self.late):
+            if not (superseded or self.late or self.gone):
                 return Wait.FOR_SAMPLES
             self.late = True
             beyond = self.buffer.beyond_ns(stamp_ns)
