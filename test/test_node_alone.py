@@ -38,9 +38,9 @@ def _start(cmd, env, log):
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
 
-def _stop(p):
+def _stop(p, sig=signal.SIGINT):
     if p.poll() is None:
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         try:
             p.wait(timeout=10)
         except subprocess.TimeoutExpired:
@@ -78,9 +78,11 @@ def test_readme_controller_drives_the_lone_plant(tmp_path, ros_domain):
                 ex.spin_once(timeout_sec=0.05)
         finally:
             _stop(plant)
-            _stop(ctrl)
+            _stop(ctrl, signal.SIGTERM)  # what launch and systemd send
     log = (tmp_path / "plant.log").read_text()
     assert code == 0, log
+    ctrl_out = (tmp_path / "ctrl.log").read_text()
+    assert ctrl.returncode == 0 and "Traceback" not in ctrl_out, ctrl_out  # a clean stop
     fin = [e for e in events if e.get("event") == "finished"][-1]
     assert fin["reason"] == "done" and fin["steps"] == 2000, fin
     assert fin["safe_steps"] == 0 and fin["command_timeouts"] == 0 and fin["stale_commands"] == 0, fin
