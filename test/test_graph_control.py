@@ -61,7 +61,7 @@ def test_switch_law_at_run_time(tmp_path, ros_domain, composed):
         g.start("recorder", bag_dir=str(bag))
         if not composed:
             g.start("controller", **ctrl)
-        g.start("player", cycles=20)
+        g.start("player", cycles=100)                 # far longer than the test lets it run
         plant = "plant_controller" if composed else "plant"
         g.start(plant, per_node={"plant": {}, "controller": ctrl} if composed else None)
         results = {}
@@ -81,7 +81,10 @@ def test_switch_law_at_run_time(tmp_path, ros_domain, composed):
             results["bad_type"] = call(5)
             results["ok"] = call("ct")
             seen_at_switch = len(commands)
-        assert g.procs[plant].wait(timeout=DEADLINE_S) == 0, g.log(plant)
+            # the run goes on after the switch (its commands observed), then the test ends it: a
+            # fixed-length run would either end before the switch or take minutes on a busy machine
+            spin_until(ex, lambda: len(commands) >= seen_at_switch + 300, "300 commands after the switch")
+        assert g.stop(plant, timeout=DEADLINE_S)[0] == 0, g.log(plant)
         for key in ("player", "recorder") if composed else ("player", "controller", "recorder"):
             code, took = g.stop(key)
             assert code == 0, g.log(key)
