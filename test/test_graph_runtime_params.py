@@ -68,7 +68,7 @@ def test_every_runtime_parameter_over_ros(tmp_path, ros_domain):
     with Graph(ros_domain, tmp_path) as g:
         g.start("recorder", bag_dir=str(bag))
         g.start("controller", controller="pd", reference_mode="exact")
-        g.start("player", cycles=20)
+        g.start("player", cycles=100)  # far longer than the test lets it run
         g.start("plant")
         commands, refused, accepted = [], [], []
         with client_node(ros_domain, "test_runtime_params") as (node, ex):
@@ -91,7 +91,9 @@ def test_every_runtime_parameter_over_ros(tmp_path, ros_domain):
                 accepted.append((name, call(name, value)))
                 # the next change only once this one has acted on some commands
                 spin_until(ex, lambda: len(commands) >= before + 50, f"50 commands after {name}")
-        assert g.procs["plant"].wait(timeout=DEADLINE_S) == 0, g.log("plant")
+        # every change has acted: the test ends the run (a fixed-length one would take minutes on
+        # a busy machine, or end before the last change)
+        assert g.stop("plant", timeout=DEADLINE_S)[0] == 0, g.log("plant")
         for key in ("player", "controller", "recorder"):
             code, _ = g.stop(key)
             assert code == 0, g.log(key)
