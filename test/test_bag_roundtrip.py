@@ -313,3 +313,14 @@ def test_lz4_and_uncompressed_bags(tmp_path):
         assert data.summary.complete and data.summary.problems == ()
         np.testing.assert_array_equal(data["/joint_states"].position,
                                       [m.position for _, m in js])
+
+
+def test_parameter_events_are_subscribed_first():
+    """The recorder's subscription order (exo_bag.recorder_node.subscription_order): the
+    volatile parameter events before every other topic, the rest as configured."""
+    from exo_bag.recorder_node import subscription_order
+
+    entries = ["/clock=rosgraph_msgs/msg/Clock", "/joint_states=sensor_msgs/msg/JointState",
+               "/parameter_events=rcl_interfaces/msg/ParameterEvent", "/exo_sim/events=std_msgs/msg/String"]
+    assert subscription_order(entries) == [entries[2], entries[0], entries[1], entries[3]]
+    assert subscription_order(entries[:2]) == entries[:2]

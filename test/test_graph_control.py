@@ -44,8 +44,6 @@ def stamp_of(msg):
     return s.sec * 10 ** 9 + s.nanosec
 
 
-@pytest.mark.xfail(strict=False, reason="known flaky on a fresh clone (issue #20 notes): 1 of 3 runs the bag's "
-                   "/parameter_events lacked the switch (changes == []); cause not yet found")
 @pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 def test_switch_law_at_run_time(tmp_path, ros_domain, composed):
     """The ``controller`` parameter switches the law once, for good, from the next state; invalid
@@ -56,7 +54,10 @@ def test_switch_law_at_run_time(tmp_path, ros_domain, composed):
     from sensor_msgs.msg import JointState
 
     bag = tmp_path / "bag"
-    ctrl = {"controller": "pd", "reference_mode": "exact"}  # the laws classified below exactly
+    # the laws classified below exactly; answering only once the plant and the recorder are matched
+    # on the commands (as exo-bringup does), so the recorder's parameter-events reader, subscribed
+    # before its others (exo_bag.recorder_node.subscription_order), is matched too
+    ctrl = {"controller": "pd", "reference_mode": "exact", "wait_command_subscribers": 2}
     with Graph(ros_domain, tmp_path) as g:
         g.start("recorder", bag_dir=str(bag))
         if not composed:

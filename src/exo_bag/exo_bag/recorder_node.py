@@ -56,6 +56,7 @@ from .recorder_params import RECORDER
 from .take import BatchTaker
 from .writer import BagWriter
 
+PARAMETER_EVENTS = "/parameter_events"
 #: Topics whose publishers keep history for late joiners: their offered QoS (the rest: STREAM_QOS).
 _LATCHED = {EVENTS: EVENTS_QOS}
 #: Events copied into the bag's metadata (``exo_recording``) as well: what describes the run.
@@ -70,6 +71,20 @@ TAKE_TIMEOUT_S = 0.05
 #: cores the plant and the controller need. Far below every deadline the recorder has: the
 #: plant's record window (200 steps), the 20 ms acknowledgements, the stop's drain.
 BATCH_PERIOD_S = 0.01
+
+
+def subscription_order(entries: list[str]) -> list[str]:
+    """The recorded ``topic=type`` entries in the order they are subscribed: the parameter events
+    first, the rest as configured.
+
+    Why: ``/parameter_events`` is volatile (ROS's QoS for it), so a node's change reaches the bag
+    only if that node has already discovered the recorder's reader when it publishes. Discovery
+    announces a participant's readers in the order they were created, reliably and in order, so a
+    node that has matched any later reader of the recorder (the controller's start gate waits
+    for the recorder on its commands: ``wait_command_subscribers``) has matched this one too.
+    """
+    first = [e for e in entries if e.partition("=")[0] == PARAMETER_EVENTS]
+    return first + [e for e in entries if e.partition("=")[0] != PARAMETER_EVENTS]
 
 
 def message_class(type_name: str):
@@ -110,7 +125,8 @@ class Recorder(Node):
         self.taker = BatchTaker(self)
         self.channels: list[int] = []
         self.state_index = None
-        for entry in p["topics"]:
+        entries = subscription_order(p["topics"])
+        for entry in entries:
             topic, _, type_name = entry.partition("=")
             offered = _LATCHED.get(topic, STREAM_QOS)
             self.channels.append(self.writer.add_topic(topic, type_name, [offered]))
@@ -118,7 +134,7 @@ class Recorder(Node):
             index = self.taker.subscribe(topic, message_class(type_name), qos)
             if topic == STATE:
                 self.state_index = index
-        self.events_index = next((i for i, e in enumerate(p["topics"]) if e.partition("=")[0] == EVENTS), None)
+        self.events_index = next((i for i, e in enumerate(entries) if e.partition("=")[0] == EVENTS), None)
         self.events_channel = None if self.events_index is None else self.channels[self.events_index]
         self.described: dict[str, dict] = {}
         self.progress_pub = self.create_publisher(TimeReference, PROGRESS, PROGRESS_QOS)
