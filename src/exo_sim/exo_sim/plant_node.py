@@ -47,8 +47,9 @@ Real time: the oldest command applied is ``max_command_age_periods``, lowered wi
 which the loop is stable at every pose of the workspace
 (:func:`exo_study.workspace_stability.safe_command_age_periods`): the law comes from the controller's
 ``law`` event (at its start and at every switch; until the first one, 0: only fresh answers), a
-``command_age`` event records each choice; the ages of the three laws at Table-2 gains are
-computed at start-up in a worker thread (off the executor), so a switch does not stall the loop. A period without a command that young
+``command_age`` event records each choice; the ages of every registered law at Table-2 gains are
+computed at start-up, with the calibration, before the node subscribes (a node that listens is
+ready: the player sets phase 0 once every node listens), so a switch does not stall the loop. A period without a command that young
 gets the safe torque.
 
 Events: ``/exo_sim/events`` (std_msgs/String, JSON): started, command_age, calibration, command_timeout,
@@ -141,15 +142,9 @@ class PlantSimulator(Node):
         self.age_guard = bool(p["command_age_guard"]) and self.mode is Mode.REALTIME
         self.law: str | None = None         # the controller's, from its law event
         self.command_age = self.settings.max_command_age
-        self._ages: dict = {}               # law -> future of (age, safe age) at Table-2 gains
+        self._ages: dict = {}               # law -> (age, safe age) at Table-2 gains
         if self.age_guard:  # until the controller says its law: only fresh answers (always the safest)
             self.command_age = 0
-            from concurrent.futures import ThreadPoolExecutor
-
-            # the three laws' ages off the executor, while the node starts (a few hundred ms each)
-            self._age_pool = ThreadPoolExecutor(1, thread_name_prefix="command_age")
-            self._ages = {law: self._age_pool.submit(self._safe_age, law, None) for law in LAW_NAMES}
-            self._age_pool.shutdown(wait=False)
         self.engine = p["engine"]
         if self.engine == "compiled":
             try:  # before the node's topics exist: a first compile is not a start-up stall
@@ -173,6 +168,15 @@ class PlantSimulator(Node):
         self.exit_code = 0
         self.finish_wall: float | None = None
         self.encoder = JointStateEncoder(COORDINATE_NAMES)
+        if self.mode is Mode.REALTIME:
+            # Real-time start-up work, before the node's topics exist: the gait player sets phase 0
+            # once every node listens, so a node that listens is ready. Done after subscribing (the
+            # laws' ages in a thread, the calibration on the first watchdog tick), it held the
+            # executor for 2-3 s on a busy machine: the first sample came after phase 0 and the
+            # composed run caught up on the safe torque alone.
+            self.calibration = self._calibrate()
+            if self.age_guard:
+                self._ages = {law: self._safe_age(law, None) for law in LAW_NAMES}
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, STATE, STREAM_QOS)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
@@ -257,11 +261,8 @@ class PlantSimulator(Node):
         if self.stepper is not None:  # a switch: only fresh answers until the new age is known
             self.stepper.set_max_command_age(0)
         self.law, self.command_age = law, 0
-        future = self._ages.get(law) if gains is None or gains == _TABLE2 else None
-        if future is not None and not future.done():  # still computing (start-up): apply when done
-            future.add_done_callback(lambda f, law=law: self._apply_age(law, *f.result()))
-            return
-        self._apply_age(law, *(future.result() if future is not None else self._safe_age(law, gains)))
+        ages = self._ages.get(law) if gains is None or gains == _TABLE2 else None
+        self._apply_age(law, *(ages if ages is not None else self._safe_age(law, gains)))
 
     def _apply_age(self, law: str, age: int, safe: int) -> None:
         """The age of ``law`` (if it is still the running one): the stepper's, and a command_age event."""
@@ -477,8 +478,6 @@ class PlantSimulator(Node):
 
     def on_watchdog(self) -> None:
         if self.stepper is None:
-            if self.mode is Mode.REALTIME and self.calibration is None:
-                self.calibration = self._calibrate()  # long before the first sample: the run starts on time
             self._try_start()
             return
         self._controller_presence()
