@@ -53,7 +53,7 @@ def main(argv=None):
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--numpy", action="store_true", help="also the numpy engine")
     args = p.parse_args(argv)
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()}")
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()}", flush=True)
     conds = conditions()
     engines = [Engine.COMPILED] + ([Engine.NUMPY] if args.numpy else [])
     for engine in engines:
@@ -64,12 +64,14 @@ def main(argv=None):
             order = LAWS[r % len(LAWS):] + LAWS[:r % len(LAWS)]
             for law in order:
                 rates[law].append(rate(law, conds, args.trials, engine))
+                print(f"  engine {engine.value}, round {r + 1}/{args.rounds}: {law} {rates[law][-1]:.0f} trial-s/s",
+                      flush=True)   # as measured: a long numpy run shows its progress
         med = {law: float(np.median(v)) for law, v in rates.items()}
         print(f"engine {engine.value}: 5 subjects x {args.trials} trials, random +/-30 % mismatch, sampled 1 kHz, "
-              f"{args.rounds} rounds")
+              f"{args.rounds} rounds", flush=True)
         for law in LAWS:
             print(f"  {law:<13} median {med[law]:8.0f} trial-s/s  (rounds: {', '.join(f'{x:.0f}' for x in rates[law])})"
-                  f"  ratio to CT {med[law] / med['ct']:.2f}")
+                  f"  ratio to CT {med[law] / med['ct']:.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -207,3 +207,52 @@ def test_cli_out_checked_before_any_bag_is_read(tmp_path, capsys):
     assert analyze_main([str(tmp_path / "no_bag"), "--out", str(tmp_path / "file")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"exo-analyze: --out {tmp_path / 'file'}: expected a folder for the results, got an existing file"]
+
+
+def test_estimate_per_cycle_from_a_bag(tmp_path):
+    """exo_analysis.estimate: the law-state topic read by name, split at the run's cycles (the
+    reference's period from phase 0), the first and last sample of each cycle; non-finite messages
+    left out and reported; a bag without the topic has none."""
+    from exo_analysis.estimate import load_estimate
+    from exo_control.law_state import ADAPTIVE_STATE_NAMES
+
+    bag = write_bag(tmp_path / "b", cycles=2)
+    assert load_estimate(bag) is None
+    settings = {"controller": "adaptive", "subject": "M01", "speed_m_s": 1.2, "mode": "lockstep",
+                "control_rate_hz": 1000.0, "seed": 0}
+    path = tmp_path / "e"
+    with BagWriter(path, settings={**settings, "settings_json": json.dumps(settings)}) as w:
+        ch_ref = w.add_topic("/gait_reference", "std_msgs/msg/String")
+        w.write(ch_ref, encode_string(encode_broadcast(REF, 0, 2, 100.0)), 1)
+        ch = w.add_topic("/exo_controller/law_state", "sensor_msgs/msg/JointState")
+        n = int(np.ceil(2 * REF.period / 0.01 - 1e-9))
+        for k in range(n):
+            vals = np.arange(24) + k / 1000.0
+            if k == 3:
+                vals[0] = np.nan
+            w.write(ch, encode_joint_state(k * 10_000_000, ADAPTIVE_STATE_NAMES, vals, frame_id="adaptive"), 20 + k)
+    est = load_estimate(path)
+    assert est.law == "adaptive" and est.names == ADAPTIVE_STATE_NAMES
+    assert est.stamp_ns.size == n - 1 and any("non-finite" in p for p in est.problems)
+    rows = est.per_cycle()
+    T = REF.period
+    last0 = int(np.ceil(T / 0.01 - 1e-9)) - 1          # the last 10 ms sample before T
+    assert [(r["cycle"], r["point"]) for r in rows] == [(0, "start"), (0, "end"), (1, "start"), (1, "end")]
+    assert rows[0]["l_D11"] == 0.0 and rows[1]["l_D11"] == pytest.approx(last0 / 1000.0)
+    assert rows[2]["t_s"] == pytest.approx((last0 + 1) * 0.01) and rows[3]["r_J_ankle"] == pytest.approx(23 + (n - 1) / 1000)
+    from exo_analysis.estimate import figure_estimate, write_cycles_csv
+
+    assert write_cycles_csv([est], tmp_path / "c.csv").read_text().count("\n") == 5
+    assert figure_estimate(est, tmp_path / "f.png").stat().st_size > 0
+
+
+def test_law_state_sampler():
+    """Published: every n-th answered state and the first after every start of the law."""
+    from exo_control.law_state import LawStateSampler, state_names
+
+    s = LawStateSampler(10)
+    assert [k for k in range(1, 32) if s.due(k)] == [1, 11, 21, 31]
+    s.restart()
+    assert s.due(35) and not s.due(36) and s.due(41)
+    assert state_names("adaptive")[:2] == ("l_D11", "l_D22") and len(state_names("adaptive")) == 24
+    assert state_names("ct") == () and state_names("sliding_mode") == ()

@@ -289,3 +289,11 @@ def test_a_law_with_state_carries_it(rng):
     assert (np.abs(capped.torque(z, 0.0, qa, qda, q_d, qd_d, dt=1e-3).tau) <= 3.0).all()
     with pytest.raises(ParameterError, match="ki: expected 6 finite gains"):
         PIDIntegral(Gains(KP, KD), model.leg_dynamics(), ki=(1.0, -1.0, 0, 0, 0, 0))
+
+
+def test_reference_law_names_the_laws_it_offers():
+    """The numpy reference offers the paper's three laws only, and its error says so (not the five
+    laws make_law builds)."""
+    with pytest.raises(ParameterError) as err:
+        make_reference_law("adaptive", ExoModel.from_subject("M01"))
+    assert str(err.value) == "controller: expected one of the reference laws ('pd', 'pd_g', 'ct'), got 'adaptive'"

@@ -329,3 +329,49 @@ def test_cli_short_period_reference_is_refused(tmp_path, capsys):
     path.write_text(json.dumps(doc))
     assert main(["--trajectory", str(path), "--subject", "M01", "--trials", "1", "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys, "period: expected a gait cycle duration of 0.3-5 s", "got 0.0001")
+
+
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_multi_cycle_trials_have_rows_per_cycle(engine):
+    """--cycles (issue #22 item 5): one row per trial and cycle; cycle 0 is the one-cycle trial's
+    row (the same simulation continued), each cycle's metrics are those of its own samples
+    (floor(t / T) = c, recomputed here from the trace-free definition: cycle 1 from a run whose
+    summary splits by cycle), pairing with PD by (cycle, trial), summaries per cycle."""
+    cond = (Condition("M01 (1.2 m/s)", ExoModel.from_subject("M01"), default_reference(1.2), speed_m_s=1.2),)
+    common = dict(conditions=cond, trials=2, seed=4, controllers=("pd", "adaptive"), engine=engine,
+                  modes=(SimSettings("sampled", 1000.0),))
+    one = run_experiment(ExperimentSpec(**common)).rows
+    three = run_experiment(ExperimentSpec(**common, cycles=3)).rows
+    assert len(three) == 3 * len(one)
+    assert sorted({r.reading.cycle for r in three}) == [0, 1, 2] and all(r.reading.cycle is None for r in one)
+    first = {(r["controller"], r["trial"]): r for r in three if r.reading.cycle == 0}
+    for r in one:
+        f = first[(r["controller"], r["trial"])]
+        for k in ("rmse_deg", "max_error_deg", "torque_rms_nm", "torque_rms_feedback_nm"):
+            assert f[k] == pytest.approx(r[k], rel=1e-12, abs=1e-12), k
+    rows = {(r["controller"], r.reading.cycle, r["trial"]): r for r in three}
+    # the adaptive law improves from cycle to cycle; PD's error is periodic after the first cycle
+    for t in range(2):
+        assert rows[("adaptive", 2, t)]["rmse_deg"] < rows[("adaptive", 0, t)]["rmse_deg"]
+        assert rows[("pd", 2, t)]["rmse_deg"] == pytest.approx(rows[("pd", 1, t)]["rmse_deg"], rel=1e-3)
+        # paired with the PD trial of the same cycle
+        imp = rows[("adaptive", 1, t)]["improvement_vs_pd_percent"]
+        want = (1 - rows[("adaptive", 1, t)]["rmse_deg"] / rows[("pd", 1, t)]["rmse_deg"]) * 100
+        assert imp == pytest.approx(want, rel=1e-9)
+    sums = summarize(three)
+    assert len(sums) == 2 * 3 and {s.reading.cycle for s in sums} == {0, 1, 2}
+    assert three[0].to_dict()["cycle"] == 0 and "cycle" not in one[0].to_dict()
+
+
+def test_cycles_validated_and_on_the_cli(tmp_path, capsys):
+    cond = (Condition("M01", ExoModel.from_subject("M01"), default_reference(1.2)),)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ParameterError, match=rf"cycles: expected an integer >= 1 \(gait cycles per trial\), got {bad!r}"):
+            ExperimentSpec(conditions=cond, cycles=bad)
+    out = tmp_path / "o"
+    assert main(["--subject", "M01", "--speed", "1.2", "--trials", "1", "--controller", "pd", "--cycles", "2",
+                 "--out", str(out), "--no-figures", "--progress", "off"]) == 0
+    import csv
+
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert [r["cycle"] for r in rows] == ["0", "1"]

@@ -5,7 +5,9 @@ short by a crash, splits each run into gait cycles, computes the metrics per cyc
 overall (the same code as ``exo-experiment``), and writes into ``--out`` (default: an
 ``analysis`` folder beside the first bag) ``results.csv`` / ``results.json`` (every number),
 ``table6.md``, ``table7.md`` and the figures (tracking overlays of the laws, error over the gait
-cycle, per-joint RMSE and torque RMS bars, accuracy-energy trade-off). With several bags (the
+cycle, per-joint RMSE and torque RMS bars, accuracy-energy trade-off); a bag with a law's state
+(the adaptive estimate on /exo_controller/law_state) also gives ``estimate_cycles.csv`` (the
+estimate at each cycle's start and end) and ``estimate_<i>.png`` (its trajectory). With several bags (the
 PD, PD+G and CT runs) the tables show the improvement against PD, paired cycle by cycle.
 
 Examples::
@@ -23,6 +25,7 @@ import time
 from pathlib import Path
 
 from exo_dynamics.boundary import error_boundary
+from exo_dynamics.errors import ExoError
 from exo_dynamics.ranges import OneLineParser, shared
 
 from .analysis import Topics, analyze_bags
@@ -63,6 +66,29 @@ def _unwritable(out: Path) -> str | None:
     return None
 
 
+def _estimates(bags, topics, out: Path, problems: dict, figures: bool) -> list[Path]:
+    """A stateful law's recorded state (the adaptive estimate; exo_analysis.estimate): per cycle into
+    ``estimate_cycles.csv``, its trajectory into ``estimate_<i>.png`` (i: the bag's position)."""
+    from .estimate import figure_estimate, load_estimate, write_cycles_csv
+
+    runs, files = [], []
+    for i, bag in enumerate(bags):
+        try:
+            run = load_estimate(bag, topics)
+        except ExoError as exc:  # a damaged law-state topic: reported, the rest of the analysis stands
+            problems.setdefault(str(bag), []).append(f"estimate not read: {exc}")
+            continue
+        if run is None:
+            continue
+        problems.setdefault(str(bag), []).extend(run.problems)
+        runs.append(run)
+        if figures:
+            files.append(figure_estimate(run, out / f"estimate_{i}.png"))
+    if runs:
+        files.append(write_cycles_csv(runs, out / "estimate_cycles.csv"))
+    return files
+
+
 @error_boundary("exo-analyze")
 def main(argv: list[str] | None = None) -> int:
     """``exo-analyze`` (see the module), inside the stack's error boundary."""
@@ -96,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
                     files.append(report.figure_error_cycle(traces, cond, mode, out / f"error_cycle_{ci}_{tag}.png"))
                 files.append(report.figure_joint_bars(summaries, mode, out / f"joint_bars_{tag}.png"))
                 files.append(report.figure_tradeoff(summaries, rows, mode, out / f"tradeoff_{tag}.png"))
+        files += _estimates(args.bags, topics, out, problems, figures=not args.no_figures)
     elapsed = time.perf_counter() - t0
     if args.json:
         print(report.to_json({"problems": problems, "summaries": summaries, "rows": rows}))

@@ -82,12 +82,14 @@ from exo_ros_common.interfaces import (ALIVE_QOS, CONTROL_QOS, DESIRED, DESIRED_
                                        controller_state_topic)
 from exo_ros_common.messages import NameMap, time_msg
 from exo_ros_common.node_main import declare_all, run
+from exo_ros_common.topics import law_state_topic
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 
 from .answering import StateQueue
 from .controller_params import CONTROLLER
 from .desired import ReferenceMode, StreamFollower, Wait
 from .gains import Gains
+from .law_state import LawStateSampler, state_names
 from .laws import LAW_NAMES, LAW_SETTINGS, make_law
 from .mismatch import ModelMismatch
 from .sensing import CommandDelay, SensorNoise, VelocityEstimate
@@ -150,6 +152,10 @@ class Controller(Node):
         # the start gate and the pending state (exo_control.answering, ROS-free)
         self.queue: StateQueue[bytes] = StateQueue(p["wait_command_subscribers"], self.cmd_pub.get_subscription_count)
         self.state_pub = self.create_publisher(JointTrajectory, controller_state_topic(name), STREAM_QOS)
+        # a stateful law's state by name (exo_control.law_state: the adaptive estimate)
+        self.law_state_pub = self.create_publisher(JointState, law_state_topic(name), STREAM_QOS)
+        self.law_state_due = LawStateSampler(self.state_every)
+        self.law_state_encoders: dict[str, JointStateEncoder] = {}
         # liveliness for the lock-step plant (asserted by DDS itself, however busy this node is);
         # one latched message: the plant knows it alive as soon as they match
         self.alive_pub = self.create_publisher(Empty, controller_alive_topic(name), ALIVE_QOS)
@@ -190,6 +196,7 @@ class Controller(Node):
                          for n in LAW_NAMES}
         if changed or changed_law:  # a new law (or new gains) starts from its initial state
             self.law_state = self.laws[self.law_name].initial_state()
+            self.law_state_due.restart()
             self.law_event()
 
     # ------------------------------------------------------------------ the desired stream
@@ -245,7 +252,7 @@ class Controller(Node):
             self.counts["bad_states"] += 1
             self.get_logger().error(f"skipping state: {exc}", throttle_duration_sec=1.0)
             return
-        self.law_state = out.state  # once per control update (exo_control.laws.base)
+        used, self.law_state = self.law_state, out.state  # once per control update (exo_control.laws.base)
         applied = self.delay.apply(np.concatenate((out.tau, out.feedforward, out.feedback)))
         tau, parts = applied[:6], (applied[6:12], applied[12:])
         self.last_stamp_ns = ns
@@ -253,6 +260,17 @@ class Controller(Node):
         self.answered += 1
         if (self.answered - 1) % self.state_every == 0:
             self.state_pub.publish(self._state_msg(time_msg(ns), t, (q_d, qd_d, qdd_d), qa, qda, tau, parts))
+        if self.law_state_due.due(self.answered):
+            self._publish_law_state(ns, used)
+
+    def _publish_law_state(self, ns: int, state) -> None:
+        """The law's state in force at the state stamped ``ns`` (exo_control.law_state), if it has named state."""
+        names = state_names(self.law_name)
+        if names:
+            enc = self.law_state_encoders.get(self.law_name)
+            if enc is None:
+                enc = self.law_state_encoders[self.law_name] = JointStateEncoder(names)
+            self.law_state_pub.publish(enc.encode(ns, state, (), (), self.law_name))
 
     def _retry_pending(self) -> None:
         if not self.queue.ready():

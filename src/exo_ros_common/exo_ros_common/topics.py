@@ -28,6 +28,12 @@ def controller_alive_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> st
     return f"/{controller_name}/alive"
 
 
+def law_state_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
+    """``/<controller_name>/law_state`` (sensor_msgs/JointState): a stateful law's state by name,
+    e.g. the adaptive law's estimate theta_hat (:mod:`exo_control.law_state`)."""
+    return f"/{controller_name}/law_state"
+
+
 #: The stack's topics and their types (what the recorder records by default).
 DEFAULT_TOPICS = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -35,6 +41,7 @@ DEFAULT_TOPICS = {
     DESIRED: "sensor_msgs/msg/JointState",
     commands_topic(): "sensor_msgs/msg/JointState",
     controller_state_topic(): "trajectory_msgs/msg/JointTrajectory",
+    law_state_topic(): "sensor_msgs/msg/JointState",
     EVENTS: "std_msgs/msg/String",
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }

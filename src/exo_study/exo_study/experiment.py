@@ -105,6 +105,9 @@ class Reading:
         How the controller's model was made wrong (:mod:`exo_sim.mismatch`; exact by default):
         a global mass error, the exoskeleton unknown, per-segment scale factors, random factors
         per trial (each trial's own controller model, seeded by (seed, condition, trial)).
+    cycle : int or None
+        The gait cycle of a multi-cycle trial (:attr:`ExperimentSpec.cycles` > 1) the metrics are
+        of, 0 = the first (exo-analyze's ``cycle`` of a bag); None: the protocol's one-cycle trial.
     """
 
     reference_mode: ReferenceMode = ReferenceMode.EXACT
@@ -114,6 +117,7 @@ class Reading:
     disturbances: Disturbances = Disturbances()
     torque_limit_nm: tuple[float, ...] | None = None
     model_mismatch: ModelMismatch = ModelMismatch()
+    cycle: int | None = None
 
     @property
     def is_default(self) -> bool:
@@ -133,6 +137,8 @@ class Reading:
             extra += f", torque limit {list(self.torque_limit_nm)} N m"
         if not self.model_mismatch.is_exact:
             extra += f", controller model {self.model_mismatch.label}"
+        if self.cycle is not None:
+            extra += f", cycle {self.cycle}"
         return (f"reference {self.reference_label}, metrics from {self.metrics_from.label}, "
                 f"PD+G gravity {self.pd_g_gravity_sign:+g}{extra}")
 
@@ -144,6 +150,8 @@ class Reading:
         lim = self.torque_limit_nm or (0.0,) * 6
         out.update({f"torque_limit_{j}_nm": v for j, v in zip(JOINT_NAMES, lim)})
         out.update(self.model_mismatch.to_dict())
+        if self.cycle is not None:
+            out["cycle"] = self.cycle
         return out
 
 
@@ -174,6 +182,9 @@ class ExperimentSpec:
     #: the laws' own settings by parameter name (:data:`exo_control.laws.LAW_SETTINGS`; missing:
     #: the default), e.g. ``{"adaptive_time_constant_cycles": 2.0}``
     law_settings: Mapping[str, Any] = field(default_factory=dict)
+    #: gait cycles per trial (1: the paper's protocol); with more, every row is one cycle of a
+    #: trial (its reading's ``cycle``), the metrics of each cycle as exo-analyze computes a bag's
+    cycles: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "engine", Engine.parse(self.engine))
@@ -189,6 +200,8 @@ class ExperimentSpec:
                 raise ParameterError(f"controller: expected names from {LAW_NAMES}, got {c!r}")
         if not isinstance(self.trials, int) or self.trials < 1:
             raise ParameterError(f"trials: expected an integer >= 1, got {self.trials!r}")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
+            raise ParameterError(f"cycles: expected an integer >= 1 (gait cycles per trial), got {self.cycles!r}")
         if self.initial_offset_deg is not None and len(self.initial_offset_deg) != 6:
             raise ParameterError(f"initial_offset_deg: expected 6 values in joint order "
                                  f"{JOINT_NAMES}, got {len(self.initial_offset_deg)}")
@@ -222,13 +235,14 @@ class ExperimentSpec:
         return protocol.initial_offsets_deg(self.seed, condition_index, self.trials,
                                             self.initial_offset_deg)
 
-    def reading(self, window: MetricWindow) -> Reading:
-        """The :class:`Reading` of results computed over ``window``."""
+    def reading(self, window: MetricWindow, cycle: int | None = None) -> Reading:
+        """The :class:`Reading` of results computed over ``window`` (of gait cycle ``cycle`` of a
+        multi-cycle trial)."""
         sampled = self.reference_mode.sampled
         return Reading(self.reference_mode, float(self.reference_rate_hz) if sampled else None,
                        window, float(self.pd_g_gravity_sign), self.disturbances,
                        tuple(float(x) for x in self.gains.torque_limit) if self.gains.saturated else None,
-                       self.model_mismatch)
+                       self.model_mismatch, cycle)
 
     def describe(self) -> dict:
         """The settings as plain data (JSON-serialisable)."""
@@ -237,7 +251,7 @@ class ExperimentSpec:
                             "speed_m_s": c.speed_m_s, "period_s": c.period,
                             "controller_subject": (c.controller_model or c.plant).subject.name}
                            for c in self.conditions],
-            "controllers": list(self.controllers), "trials": self.trials, "seed": self.seed,
+            "controllers": list(self.controllers), "trials": self.trials, "cycles": self.cycles, "seed": self.seed,
             "initial_offset_deg": None if self.initial_offset_deg is None else list(self.initial_offset_deg),
             "initial_offset_range_deg": OFFSET_RANGE_DEG,
             "modes": [{"label": m.label, "mode": m.mode, "control_rate_hz": m.control_rate_hz,
@@ -430,7 +444,7 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     offsets = np.concatenate([spec.offsets_deg(i)[trials.start:trials.stop] for i in range(len(conds))])
     q0, qd0, _ = refs(0.0)
     qa0 = q0 + clinical_rate_to_model(offsets)
-    duration = max(c.period for c in conds)
+    duration = spec.cycles * max(c.period for c in conds)
     ctrl_ref = controller_reference(spec, duration, n)
     jobs = [(law, mode) for mode in spec.modes for law in spec.controllers]
     rows: list[TrialRow] = []
@@ -453,12 +467,12 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
         for ci, cond in enumerate(conds):
             sl = slice(ci * n, (ci + 1) * n)
             k = max(1, math.ceil(cond.period / mode.output_dt - 1e-9))
-            died = res.diverged[sl] & (res.diverged_at_s[sl] < cond.period)
-            for window in spec.metric_windows:
-                met = trial_metrics(err[sl, :k], res.tau[sl, :k], res.t[:k], cond.period,
-                                    spec=MetricSpec(window), tau_feedback=res.tau_fb[sl, :k],
-                                    tau_feedforward=res.tau_ff[sl, :k])
-                reading = spec.reading(window)
+            for c, window, sel, t_c in _cycle_windows(spec, cond.period, res.t, k):
+                died = res.diverged[sl] & (res.diverged_at_s[sl] < (c + 1) * cond.period)
+                met = trial_metrics(err[sl, sel], res.tau[sl, sel], t_c, cond.period,
+                                    spec=MetricSpec(window), tau_feedback=res.tau_fb[sl, sel],
+                                    tau_feedforward=res.tau_ff[sl, sel])
+                reading = spec.reading(window, None if spec.cycles == 1 else c)
                 for i, trial in enumerate(trials):
                     rows.append(TrialRow(
                         condition=cond.label, subject=cond.subject, trajectory=cond.trajectory,
@@ -471,6 +485,7 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
                         diverged_at_s=float(res.diverged_at_s[ci * n + i]) if died[i] else None,
                         metrics=None if died[i] else met.row(i), reading=reading,
                         controller_factors=factors[ci * n + i]))
+            died = res.diverged[sl] & (res.diverged_at_s[sl] < cond.period)
             traces[TraceKey(cond.label, law_name, mode.label)] = Trace(
                 t=res.t[:k], q_deg=model_to_clinical_deg(res.q[ci * n, :k]),
                 q_d_deg=model_to_clinical_deg(res.q_d[ci * n, :k]), tau=res.tau[ci * n, :k],
@@ -478,6 +493,22 @@ def run_experiment(spec: ExperimentSpec, progress: Callable[[float], None] | Non
     rows = paired_improvements(rows)
     return ExperimentResult(spec=spec, rows=rows, traces=traces,
                             wall_time_s=time.perf_counter() - t_start, simulated_s=simulated)
+
+
+def _cycle_windows(spec: ExperimentSpec, period: float, t: np.ndarray, k: int):
+    """(cycle, metric window, sample selection, time within the cycle) of every row set a
+    condition's result gives: the protocol's one cycle (the first ``k`` samples, t < T), or with
+    ``spec.cycles`` > 1 each cycle c of the samples with floor(t / T) = c (exo-analyze's split of a
+    bag, :func:`exo_analysis.analysis._cycles`), its times t - c T."""
+    if spec.cycles == 1:
+        for window in spec.metric_windows:
+            yield 0, window, slice(0, k), t[:k]
+        return
+    cycle_of = np.floor(t / period + 1e-9).astype(int)
+    for c in range(spec.cycles):
+        sel = np.flatnonzero(cycle_of == c)
+        for window in spec.metric_windows:
+            yield c, window, sel, t[sel] - c * period
 
 
 def memory_estimate_bytes(spec: ExperimentSpec, trials: int | None = None) -> float:
@@ -493,7 +524,7 @@ def memory_estimate_bytes(spec: ExperimentSpec, trials: int | None = None) -> fl
     n = spec.trials if trials is None else trials
     refs = max(1, len(spec.conditions))
     rows = n * refs
-    duration = max(c.period for c in spec.conditions) if spec.conditions else 0.0
+    duration = spec.cycles * max(c.period for c in spec.conditions) if spec.conditions else 0.0
     peak = 0.0
     kept = 0.0
     for mode in spec.modes:

@@ -156,6 +156,9 @@ def _parser() -> argparse.ArgumentParser:
                        help=f"{law}: overrides the --gains file's {key} (default {default}; "
                             f"config/controller.yaml documents it)")
     p.add_argument("--trials", type=shared("trials"), default=100, help="Monte Carlo trials (default 100)")
+    p.add_argument("--cycles", type=shared("cycles"), default=1, metavar="N",
+                   help="gait cycles per trial (default 1, the paper's protocol); with more, one result row "
+                        "per trial and cycle (column cycle, 0 = the first), as exo-analyze splits a bag")
     p.add_argument("--seed", type=shared("seed"), default=0)
     p.add_argument("--initial-offset-deg", nargs=6, type=shared("initial-offset-deg"), metavar="DEG",
                    help="explicit offsets l_hip l_knee l_ankle r_hip r_knee r_ankle (clinical deg) "
@@ -305,7 +308,7 @@ def build_spec(args) -> ExperimentSpec:
         law_settings = {k: params[k] for k in LAW_SETTINGS if k in params}
     law_settings.update({k: getattr(args, k) for k in LAW_SETTINGS if getattr(args, k) is not None})
     return ExperimentSpec(conditions=tuple(conditions), controllers=tuple(args.controller),
-                          trials=args.trials, seed=args.seed,
+                          trials=args.trials, cycles=args.cycles, seed=args.seed,
                           initial_offset_deg=tuple(args.initial_offset_deg) if args.initial_offset_deg else None,
                           modes=modes, gains=gains, pelvis=args.pelvis,
                           reference_mode=args.reference, reference_rate_hz=args.reference_rate,

@@ -11,6 +11,7 @@ A sweep file names the subjects, laws, trials and the **factors** to vary, and a
     law_settings:                # optional: the laws' own settings (config/controller.yaml's keys)
       adaptive_time_constant_cycles: 1.0
     trials: 20                   # Monte Carlo trials per subject and point
+    cycles: 1                    # optional: gait cycles per trial (> 1: rows per trial and cycle)
     seed: 0                      # the initial offsets' seed
     noise_seed: 0                # the sensor noise's seed
     mismatch_seed: 0             # the controller's random model mismatch's seed
@@ -102,7 +103,7 @@ FACTORS: dict[str, tuple[str, str]] = {
     "torque_limit_nm": ("float", "limits >= 0 N m on every joint (0: none)"),
 }
 TOP_KEYS = {"design", "samples", "design_seed", "subjects", "speeds", "controllers", "trials", "seed",
-            "noise_seed", "mismatch_seed", "factors", "engine", "law_settings"}
+            "noise_seed", "mismatch_seed", "factors", "engine", "law_settings", "cycles"}
 
 
 @dataclass(frozen=True)
@@ -138,6 +139,9 @@ class SweepSpec:
     inputs: tuple[tuple[str, str], ...] = ()
     #: the laws' own settings (:data:`exo_control.laws.LAW_SETTINGS`), the file's ``law_settings``
     law_settings: dict = field(default_factory=dict)
+    #: gait cycles per trial (the file's ``cycles``, default 1): > 1 gives one row per trial and
+    #: cycle (:attr:`exo_study.experiment.ExperimentSpec.cycles`)
+    cycles: int = 1
 
     @property
     def digest(self) -> str:
@@ -302,6 +306,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
             or not all(c in LAW_NAMES for c in controllers)):
         raise _err(path, "controllers", f"a list of {list(LAW_NAMES)}", controllers)
     trials = _int(path, "trials", data.get("trials", 20), 1)
+    cycles = _int(path, "cycles", data.get("cycles", 1), 1)
     seed = _int(path, "seed", data.get("seed", 0), 0)
     noise_seed = _int(path, "noise_seed", data.get("noise_seed", 0), 0)
     mismatch_seed = _int(path, "mismatch_seed", data.get("mismatch_seed", 0), 0)
@@ -367,7 +372,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
         points = tuple(points)
     spec = SweepSpec(str(path), design, tuple(subjects), speeds, tuple(controllers), trials, seed,
                      noise_seed, checked, points, engine, text=text, mismatch_seed=mismatch_seed,
-                     inputs=sweep_inputs(subjects, checked), law_settings=law_settings)
+                     inputs=sweep_inputs(subjects, checked), law_settings=law_settings, cycles=cycles)
     for p in spec.points:  # every point through the runner's own checks, before any simulation
         try:
             point_spec(spec, p)
@@ -402,7 +407,8 @@ def point_spec(spec: SweepSpec, point: Point) -> ExperimentSpec:
     dist, mode, mismatch, gains = _apply(point, _Base(spec.noise_seed, mismatch_seed=spec.mismatch_seed))
     return ExperimentSpec(conditions=_COND_CACHE[key], controllers=spec.controllers, trials=spec.trials,
                           seed=spec.seed, modes=(mode,), gains=gains, disturbances=dist,
-                          model_mismatch=mismatch, engine=spec.engine, law_settings=spec.law_settings)
+                          model_mismatch=mismatch, engine=spec.engine, law_settings=spec.law_settings,
+                          cycles=spec.cycles)
 
 
 def _level_label(v) -> str:
@@ -667,17 +673,22 @@ def finish_sweep(spec: SweepSpec, out: Path, figures: bool = True) -> tuple[int,
 
 
 def summarize_table(table, spec: SweepSpec) -> list[dict]:
-    """Per (point, condition, law): completed / diverged trials, mean and SD of RMSE and torque RMS."""
+    """Per (point, condition, law and, with ``cycles`` > 1, cycle): completed / diverged trials,
+    mean and SD of RMSE and torque RMS."""
     cols = table.to_pydict()
+    cycle = cols.get("cycle") if spec.cycles > 1 else None
     groups: dict[tuple, list[int]] = {}
     for i in range(table.num_rows):
-        groups.setdefault((cols["point"][i], cols["condition"][i], cols["controller"][i]), []).append(i)
+        groups.setdefault((cols["point"][i], cols["condition"][i], cols["controller"][i],
+                           None if cycle is None else cycle[i]), []).append(i)
     out = []
-    for (pt, cond, law), idx in groups.items():
+    for (pt, cond, law, cyc), idx in groups.items():
         rm = np.array([cols["rmse_deg"][i] for i in idx if cols["rmse_deg"][i] is not None], dtype=float)
         tq = np.array([cols["torque_rms_nm"][i] for i in idx if cols["torque_rms_nm"][i] is not None], dtype=float)
         row = {"point": pt, "condition": cond, "controller": law, "trials": len(idx),
                "diverged": int(sum(bool(cols["diverged"][i]) for i in idx))}
+        if cycle is not None:
+            row["cycle"] = cyc
         for name in spec.factors:
             row[f"factor_{name}"] = cols[f"factor_{name}"][idx[0]]
         row.update(rmse_deg=float(rm.mean()) if rm.size else None,
@@ -706,6 +717,8 @@ def figures_by_factor(summary: list[dict], spec: SweepSpec, out: Path) -> list[P
 
     plt = _plt()
     files = []
+    if spec.cycles > 1:  # multi-cycle trials: the figures show the last cycle (summary.csv has every one)
+        summary = [r for r in summary if r.get("cycle") == spec.cycles - 1]
     laws = [l for l in LAW_NAMES if l in spec.controllers]
     for name in spec.factors:
         key = f"factor_{name}"

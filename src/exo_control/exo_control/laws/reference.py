@@ -227,7 +227,7 @@ def make_reference_law(name: str, model, gains: Gains | None = None, *, gravity_
         PD+G result, not a law to use.
     """
     if name not in _LAWS:
-        raise ParameterError(f"controller: expected one of {LAW_NAMES}, got {name!r}")
+        raise ParameterError(f"controller: expected one of the reference laws {tuple(_LAWS)}, got {name!r}")
     dyn = model if isinstance(model, LegDynamics) else model.leg_dynamics()
     g = gains if gains is not None else Gains.default()
     if name == "pd_g":
