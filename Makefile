@@ -3,7 +3,7 @@
 #   make test   set up .venv on first use, then run the whole test suite
 # Other targets: make study (the offline reproduction of the paper's study), make fidelity (the
 # paper's Table 6 reading by reading: docs/fidelity.md), make robustness (the README's robustness
-# figures: docs/figures/), make bench, make colcon-check, make clean.
+# figures: docs/figures/), make adaptive-study (issue #22's study: docs/figures/law_study_*), make bench, make colcon-check, make clean.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -20,7 +20,7 @@ GAIT   ?= ../shared/gait
 FIDELITY_RECORDINGS := $(GAIT)/rajagopal2016_subject11noload_1.26ms-overground.csv \
 	$(GAIT)/opensim_subject01_1.13ms-treadmill-g10dof.csv $(GAIT)/opensim_subject01_1.13ms-treadmill-g2392.csv
 
-.PHONY: venv demo study fidelity robustness test bench colcon-check clean
+.PHONY: venv demo study fidelity robustness adaptive-study test bench colcon-check clean
 
 venv: $(STAMP)
 
@@ -54,6 +54,11 @@ fidelity: $(STAMP)
 # then one sweep per factor (config/robustness/*.yaml: the three laws, M01, 20 trials per level),
 # each sweep's figure copied to docs/figures/robustness_<factor>.png (about a minute here).
 ROBUSTNESS := delay noise bandwidth armature mismatch velocity_estimate
+# The study of the laws beyond the paper (issue #22 item 6; README "Which law when"):
+# docs/figures/law_study_*.{csv,png} and adaptive_estimate.{csv,png}.
+adaptive-study: $(STAMP)
+	$(BIN)/python tools/adaptive_study.py --trials 10 --cycles 10 --out docs/figures
+
 robustness: $(STAMP)
 	mkdir -p docs/figures
 	$(BIN)/exo-experiment --stability-map --figure docs/figures/stability_map.png

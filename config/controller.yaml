@@ -5,7 +5,12 @@ exo_controller:
     # Control law: pd | pd_g | ct (PD, PD + gravity compensation, computed torque; spec sec. 4),
     # or beyond the paper (issue #22): adaptive (Slotine-Li adaptive computed torque) | sliding_mode
     # (computed torque on the nominal model + a boundary-layer sliding term); docs/adaptive.md.
-    # Changeable at run time (ros2 param set /exo_controller controller pd_g).
+    # Changeable at run time (ros2 param set /exo_controller controller pd_g). A law's state starts
+    # from its initial state at the node's start, at every switch to it and at every change of kp,
+    # kd or torque_limit: the adaptive estimate theta_hat = the controller's model below (never
+    # carried over from an earlier stretch of the law). The estimate is published on
+    # /<controller_name>/law_state (sensor_msgs/JointState: name = l_D11 .. r_J_ankle, position =
+    # values in kg m^2 (D, J) and kg m (E)), with every state_every_n-th state and at each start.
     controller: ct
     # Actuated joints, in the order of the command's names: /<controller_name>/commands is a
     # sensor_msgs/JointState with these names and one torque per name in effort, N m.

@@ -13,5 +13,6 @@ recorder:
              "/desired_joint_states=sensor_msgs/msg/JointState",
              "/exo_controller/commands=sensor_msgs/msg/JointState",
              "/exo_controller/controller_state=trajectory_msgs/msg/JointTrajectory",
+             "/exo_controller/law_state=sensor_msgs/msg/JointState",
              "/exo_sim/events=std_msgs/msg/String",
              "/parameter_events=rcl_interfaces/msg/ParameterEvent"]

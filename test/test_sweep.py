@@ -137,6 +137,7 @@ BAD = [
     ("factors: {velocity_estimate_cutoff_hz: [50], velocity_noise_sd_rad_s: [0.01]}",
      "velocity"),
     ("factors: {delay_periods: 2}", "factors.delay_periods: expected a list of levels"),
+    ("cycles: 0", "cycles: expected an integer >= 1, got 0"),
     ("factors: []", "factors: expected a mapping of one or more of"),
     ("factors: {delay_periods: [0]\n", "expected valid YAML, got a parse error at line"),
 ]
@@ -221,3 +222,24 @@ def test_robustness_sweep_files_are_valid(path):
     spec = sweep.load_sweep(path)
     assert spec.controllers == ("pd", "pd_g", "ct") and spec.trials == 20 and len(spec.points) >= 4
     assert list(spec.factors)[0] in sweep.FACTORS
+
+
+def test_multi_cycle_sweep_rows_and_summary_per_cycle(tmp_path, capsys):
+    """A sweep file's ``cycles: N`` (issue #22 item 5): one row per trial and cycle, the runner's
+    rows exactly, summary.csv per point, condition, law and cycle; the figures show the last cycle."""
+    f = write(tmp_path, TINY.replace("trials: 2", "trials: 2\ncycles: 2").replace("armature: [none, 0.05]\n", ""))
+    out = tmp_path / "out"
+    assert main(["--sweep", str(f), "--out", str(out), "--progress", "off", "--serial"]) == 0
+    t = pq.read_table(out / "results.parquet").to_pydict()
+    assert len(t["point"]) == 2 * 2 * 2 * 2              # points x laws x cycles x trials
+    spec = sweep.load_sweep(f)
+    assert spec.cycles == 2
+    direct = run_experiment(sweep.point_spec(spec, spec.points[1]))
+    mine = [i for i, pt in enumerate(t["point"]) if pt == 1]
+    for i, r in zip(mine, direct.rows):
+        assert (t["controller"][i], t["trial"][i], t["cycle"][i]) == (r.controller, r.trial, r.reading.cycle)
+        assert t["rmse_deg"][i] == r.rmse_deg
+    summary = (out / "summary.csv").read_text().splitlines()
+    assert summary[0].split(",")[:6] == ["point", "condition", "controller", "trials", "diverged", "cycle"]
+    assert len(summary) == 1 + 2 * 2 * 2
+    assert (out / "sweep_delay_periods.png").stat().st_size > 10_000

@@ -122,11 +122,13 @@ class MetricValues(ColumnAccess):
     torque_rms_joint_nm: tuple[float, ...]
     torque_rms_feedback_nm: float | None = None
     torque_rms_feedforward_nm: float | None = None
+    #: chattering: the torque's total variation per second (:func:`torque_variation_per_s`), N m/s
+    torque_tv_nm_per_s: float | None = None
 
     #: Flat names, in the order of the results files.
     KEYS = ("rmse_deg", "max_error_deg", "sse_deg", "torque_rms_nm",
             *[f"rmse_{j}_deg" for j in JOINT_NAMES], *[f"torque_rms_{j}_nm" for j in JOINT_NAMES],
-            "torque_rms_feedback_nm", "torque_rms_feedforward_nm")
+            "torque_rms_feedback_nm", "torque_rms_feedforward_nm", "torque_tv_nm_per_s")
 
     def to_dict(self) -> dict:
         """Flat mapping (per-joint entries named after the joints), the results files' columns."""
@@ -136,6 +138,7 @@ class MetricValues(ColumnAccess):
         out.update({f"torque_rms_{n}_nm": v for n, v in zip(JOINT_NAMES, self.torque_rms_joint_nm)})
         out["torque_rms_feedback_nm"] = self.torque_rms_feedback_nm
         out["torque_rms_feedforward_nm"] = self.torque_rms_feedforward_nm
+        out["torque_tv_nm_per_s"] = self.torque_tv_nm_per_s
         return out
 
 
@@ -155,6 +158,7 @@ class TrialMetrics:
     torque_rms_nm: np.ndarray        # (N,) mean of the six
     torque_rms_feedback_nm: np.ndarray | None = None     # (N,) mean of the six, if given
     torque_rms_feedforward_nm: np.ndarray | None = None  # (N,)
+    torque_tv_nm_per_s: np.ndarray | None = None         # (N,) chattering
 
     def row(self, i: int) -> MetricValues:
         """Trial ``i`` as plain floats."""
@@ -164,7 +168,26 @@ class TrialMetrics:
             rmse_joint_deg=tuple(float(v) for v in self.rmse_joint_deg[i]),
             torque_rms_joint_nm=tuple(float(v) for v in self.torque_rms_joint_nm[i]),
             torque_rms_feedback_nm=_opt(self.torque_rms_feedback_nm, i),
-            torque_rms_feedforward_nm=_opt(self.torque_rms_feedforward_nm, i))
+            torque_rms_feedforward_nm=_opt(self.torque_rms_feedforward_nm, i),
+            torque_tv_nm_per_s=_opt(self.torque_tv_nm_per_s, i))
+
+
+def torque_variation_per_s(tau, duration: float) -> np.ndarray:
+    """Chattering: the torque's total variation over the samples, summed over the joints, per
+    second of ``duration`` (``sum_j sum_k |tau_k+1,j - tau_k,j| / duration``), N m/s.
+
+    It depends on the samples' rate (a 100 Hz trace hides what a 1 kHz one shows): compare values
+    of one sample rate only (the results' ``mode`` and output step).
+
+    Parameters
+    ----------
+    tau : array_like, (N, K, 6)
+        N m.
+    duration : float
+        s (> 0): the cycle's duration.
+    """
+    tau = np.asarray(tau, dtype=float)
+    return np.abs(np.diff(tau, axis=-2)).sum(axis=(-2, -1)) / float(duration)
 
 
 def trial_metrics(error_deg, tau, t, period: float, *, spec: MetricSpec = DEFAULT_METRICS,
@@ -208,7 +231,8 @@ def trial_metrics(error_deg, tau, t, period: float, *, spec: MetricSpec = DEFAUL
     return TrialMetrics(rmse_joint_deg=rj, rmse_deg=rj.mean(-1), max_error_deg=max_error(e),
                         sse_deg=steady_state_error(e, t, period, spec.sse_fraction),
                         torque_rms_joint_nm=tj, torque_rms_nm=tj.mean(-1),
-                        torque_rms_feedback_nm=fb, torque_rms_feedforward_nm=ff)
+                        torque_rms_feedback_nm=fb, torque_rms_feedforward_nm=ff,
+                        torque_tv_nm_per_s=torque_variation_per_s(tau, period))
 
 
 def mean_std(x) -> tuple[float, float]:
