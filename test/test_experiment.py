@@ -375,3 +375,5 @@ def test_cycles_validated_and_on_the_cli(tmp_path, capsys):
 
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert [r["cycle"] for r in rows] == ["0", "1"]
+    t6 = (out / "table6.md").read_text()   # one table per cycle (each law's row per cycle)
+    assert t6.count("| M01 (1.2 m/s) | PD |") == 2 and ", cycle 0" in t6 and ", cycle 1" in t6

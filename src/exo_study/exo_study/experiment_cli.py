@@ -383,6 +383,15 @@ class Progress:
         sys.stderr.flush()
 
 
+def per_reading(table, summaries) -> str:
+    """``table(summaries)`` once per reading (e.g. per cycle of multi-cycle trials: the tables index a
+    law's row by condition and mode only), in first-seen order."""
+    readings = list(dict.fromkeys(s.reading for s in summaries))
+    if len(readings) <= 1:
+        return table(summaries)
+    return "\n".join(table([s for s in summaries if s.reading == r]) for r in readings)
+
+
 def write_outputs(result, summaries, out: Path, figures: bool) -> list[Path]:
     from . import report
 
@@ -392,13 +401,18 @@ def write_outputs(result, summaries, out: Path, figures: bool) -> list[Path]:
                                                       "wall_time_s": result.wall_time_s,
                                                       "summaries": summaries}))
     files.append(out / "summary.json")
-    t6 = report.table6_markdown(summaries)
-    t7 = report.table7_markdown(summaries)
+    t6 = per_reading(report.table6_markdown, summaries)
+    t7 = per_reading(report.table7_markdown, summaries)
     (out / "table6.md").write_text(t6)
     (out / "table7.md").write_text(t7)
     (out / "report.md").write_text(report_markdown(result, summaries, t6, t7))
     files += [out / "table6.md", out / "table7.md", out / "report.md"]
     if figures:
+        rows = result.rows
+        if result.spec.cycles > 1:  # multi-cycle trials: the figures show the last cycle (the tables every one)
+            last = result.spec.cycles - 1
+            summaries = [s for s in summaries if s.reading is not None and s.reading.cycle == last]
+            rows = [r for r in rows if r.reading is not None and r.reading.cycle == last]
         modes = list(dict.fromkeys(s.mode for s in summaries))
         conds = list(dict.fromkeys(s.condition for s in summaries))
         for mode in modes:
@@ -408,8 +422,8 @@ def write_outputs(result, summaries, out: Path, figures: bool) -> list[Path]:
                                                     out / f"fig6_tracking_{ci}_{tag}.png"))
             files.append(report.figure_overview(summaries, mode, out / f"fig5_rmse_{tag}.png"))
             files.append(report.figure_joint_bars(summaries, mode, out / f"fig7_joint_bars_{tag}.png"))
-            files.append(report.figure_distributions(result.rows, mode, out / f"fig9_boxplots_{tag}.png"))
-            files.append(report.figure_tradeoff(summaries, result.rows, mode, out / f"fig10_tradeoff_{tag}.png"))
+            files.append(report.figure_distributions(rows, mode, out / f"fig9_boxplots_{tag}.png"))
+            files.append(report.figure_tradeoff(summaries, rows, mode, out / f"fig10_tradeoff_{tag}.png"))
     return files
 
 
@@ -533,7 +547,7 @@ def main(argv: list[str] | None = None) -> int:
         print(report.to_json({"settings": spec.describe(), "summaries": summaries,
                               "wall_time_s": result.wall_time_s}))
     else:
-        print(report.table6_markdown(summaries))
+        print(per_reading(report.table6_markdown, summaries))
         print(f"{len(result.rows)} trials in {result.wall_time_s:.1f} s; wrote {len(files)} files "
               f"to {out}/ (report.md, results.csv, figures)")
     return 0
