@@ -7,7 +7,9 @@ own controller model), 5 subjects at their first paper speed, ``--trials`` trial
 engine). Each law's run is repeated ``--rounds`` times in rotating order (the VM is shared: the
 ratio of the medians is what to compare, absolute rates are noisy).
 
-Usage: ``python bench/bench_adaptive.py [--trials N] [--rounds N] [--numpy]``.
+Usage: ``python bench/bench_adaptive.py [--trials N] [--rounds N] [--numpy]``. Every measurement
+is printed as it is taken (the numpy engine is about two orders of magnitude slower: with
+``--numpy`` use a few trials and one round).
 """
 
 from __future__ import annotations
@@ -64,13 +66,13 @@ def main(argv=None):
             order = LAWS[r % len(LAWS):] + LAWS[:r % len(LAWS)]
             for law in order:
                 rates[law].append(rate(law, conds, args.trials, engine))
-                print(f"  engine {engine.value}, round {r + 1}/{args.rounds}: {law} {rates[law][-1]:.0f} trial-s/s",
+                print(f"  engine {engine.value}, round {r + 1}/{args.rounds}: {law} {rates[law][-1]:.3g} trial-s/s",
                       flush=True)   # as measured: a long numpy run shows its progress
         med = {law: float(np.median(v)) for law, v in rates.items()}
         print(f"engine {engine.value}: 5 subjects x {args.trials} trials, random +/-30 % mismatch, sampled 1 kHz, "
               f"{args.rounds} rounds", flush=True)
         for law in LAWS:
-            print(f"  {law:<13} median {med[law]:8.0f} trial-s/s  (rounds: {', '.join(f'{x:.0f}' for x in rates[law])})"
+            print(f"  {law:<13} median {med[law]:8.3g} trial-s/s  (rounds: {', '.join(f'{x:.3g}' for x in rates[law])})"
                   f"  ratio to CT {med[law] / med['ct']:.2f}", flush=True)
 
 
