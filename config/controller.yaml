@@ -68,3 +68,13 @@ exo_controller:
     velocity_estimate_cutoff_hz: 0.0  # Hz
     control_rate_hz: 1000.0           # Hz
     controller_name: exo_controller  # topic prefix: /<controller_name>/commands, /controller_state
+    # Real time (issue #20, docs/realtime.md, exo_ros_common.realtime): the process measures; the
+    # controller does not know the loop's mode, so off here; exo-bringup --mode realtime switches
+    # rt_measures on. Outcomes in the controller's realtime event (applied | off | not_permitted |
+    # not_available).
+    rt_measures: false
+    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last; [] none)
+    rt_fifo_priority: 50    # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling
+    rt_mlockall: true
+    rt_gc: freeze_disable   # freeze_disable | freeze | default
+    rt_preallocate: true    # the command's parts in buffers allocated before the loop

@@ -46,3 +46,13 @@ plant_simulator:
                             # recorder acknowledged (below the publishers' 1000-message queues: a
                             # slow or paused recorder slows the run, loses nothing); 0 = off
     record_timeout_s: 10.0  # s: a recorder silent this long while the plant waits is given up
+    # Real time (mode realtime only; issue #20, docs/realtime.md, exo_ros_common.realtime): the
+    # process measures, each with a typed outcome in the started / finished events (applied, off,
+    # not_permitted: EPERM for an unprivileged user, one warning line, the run goes on; not_available)
+    rt_measures: true       # false: none of the rt_* measures below
+    rt_cpus: [-1]           # pin the process's threads to these CPUs (indices into the allowed ones; -1 the last; [] none)
+    rt_fifo_priority: 50    # SCHED_FIFO priority of the process's threads, 1-99; 0 = ordinary scheduling
+    rt_mlockall: true       # lock the process's memory (no page faults in the loop)
+    rt_gc: freeze_disable   # garbage collector in the run: freeze_disable | freeze | default
+    rt_preallocate: true    # the state's message serialised into a buffer allocated before the loop
+    rt_direct: true         # composed with the controller: state -> command by direct call in one callback

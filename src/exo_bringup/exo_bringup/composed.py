@@ -8,7 +8,9 @@ components): :class:`exo_sim.plant_node.PlantSimulator` and
 topics and QoS; ``--ros-args --params-file FILE`` sections apply per node name
 (``plant_simulator``, ``exo_controller``, ``/**`` to both), so the rest of the graph cannot tell
 them from two processes. The lock-step hand-off plant -> controller -> plant then stays inside
-one DDS participant (no receive-thread wake-up between processes).
+one DDS participant (no receive-thread wake-up between processes), and by default not even
+through DDS: :mod:`exo_bringup.direct` hands each state to the controller and its command back in
+the plant's callback (the plant's ``rt_direct`` parameter; the topics are published as before).
 
 The plant leads: the process ends when the plant's run ends, with the plant's exit code (3 if
 the legs diverged); the controller ends with it (closed after the plant: its
@@ -24,8 +26,10 @@ from exo_control.controller_node import Controller
 from exo_ros_common.node_main import Composition, run
 from exo_sim.plant_node import PlantSimulator
 
-#: The composed process's nodes, the lead (the plant) first.
-PLANT_AND_CONTROLLER = Composition((PlantSimulator, Controller))
+from .direct import link
+
+#: The composed process's nodes, the lead (the plant) first; linked directly once built.
+PLANT_AND_CONTROLLER = Composition((PlantSimulator, Controller), after_build=link)
 
 
 def _done(nodes: tuple) -> bool:

@@ -190,5 +190,7 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
             ctrl[f"controller_{q}_scale"] = [float(x) for x in getattr(c, f"controller_{q}_scale")]
     if c.torque_limit_nm:
         ctrl["torque_limit"] = [float(x) for x in c.torque_limit_nm]
+    if not lockstep:  # the controller's process measures too (exo_ros_common.realtime; the plant's follow its mode)
+        ctrl["rt_measures"] = True
     recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}
     return {RECORDER.node: recorder, PLAYER.node: player, CONTROLLER.node: ctrl, PLANT.node: plant}

@@ -82,7 +82,9 @@ from exo_ros_common.interfaces import (ALIVE_QOS, CONTROL_QOS, DESIRED, DESIRED_
                                        controller_state_topic)
 from exo_ros_common.messages import NameMap, time_msg
 from exo_ros_common.node_main import declare_all, run
+from exo_ros_common import realtime
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
+from exo_ros_common.wire_buffer import BufferedJointStateEncoder
 
 from .answering import StateQueue
 from .controller_params import CONTROLLER
@@ -145,7 +147,11 @@ class Controller(Node):
         self.retry = None
         self.counts = dict(bad_states=0, rejected_samples=0)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
-        self.encoder = JointStateEncoder(self.joints)
+        # allocate before the loop (issue #20): the command's bytes and its three parts' buffer
+        self.preallocate = bool(p["rt_preallocate"])
+        self.encoder = (BufferedJointStateEncoder if self.preallocate else JointStateEncoder)(self.joints)
+        self._parts = np.empty(18)
+        self.direct = None  # the composed plant's direct link (exo_bringup.direct), set by the composition
         self.cmd_pub = self.create_publisher(JointState, commands_topic(name), STREAM_QOS)
         # the start gate and the pending state (exo_control.answering, ROS-free)
         self.queue: StateQueue[bytes] = StateQueue(p["wait_command_subscribers"], self.cmd_pub.get_subscription_count)
@@ -159,10 +165,22 @@ class Controller(Node):
         # the latest state only: after a stall the controller answers the current state, never
         # a backlog of stale ones (the plant would drop them)
         self.decoder = JointStateDecoder()
-        self.create_subscription(JointState, STATE, self.on_state, CONTROL_QOS, raw=True)
+        self.create_subscription(JointState, STATE, self.on_state_message, CONTROL_QOS, raw=True)
         self.get_logger().info(f"law {self.law_name}, model {self.model.subject.name}, reference "
                                f"{self.mode.value}, commands on {commands_topic(name)}")
         self.law_event()
+        # real time (exo_ros_common.realtime; exo-bringup --mode realtime switches rt_measures on):
+        # the process measures, once per process, now that the node is built; a realtime event says
+        # what applied, controller_summary what the GC did
+        self.rt_report: realtime.RealtimeReport | None = None
+        self.gc_guard: realtime.GcGuard | None = None
+        settings = realtime.settings_of(p)
+        if settings is not None:
+            self.rt_report, self.gc_guard = realtime.apply_once(settings, self.get_name())
+            self.event("realtime", **self.rt_report.to_dict())
+            msg = self.rt_report.message()
+            if msg:
+                self.get_logger().warning(msg)
 
     def event(self, kind: str, **data) -> None:
         self.event_pub.publish(String(data=json.dumps({"event": kind, **data})))
@@ -209,6 +227,12 @@ class Controller(Node):
             self.on_state(data)
 
     # ------------------------------------------------------------------ states
+    def on_state_message(self, data: bytes) -> None:
+        """A state from the subscription (composed with the plant and linked directly: those come
+        by :meth:`on_state` from the plant's callback, and this copy is dropped)."""
+        if self.direct is None:
+            self.on_state(data)
+
     def on_state(self, data: bytes) -> None:
         """A measured state (serialized JointState, decoded by exo_ros_common.wire); when it is
         answered is :class:`exo_control.answering.StateQueue`."""
@@ -246,10 +270,15 @@ class Controller(Node):
             self.get_logger().error(f"skipping state: {exc}", throttle_duration_sec=1.0)
             return
         self.law_state = out.state  # once per control update (exo_control.laws.base)
-        applied = self.delay.apply(np.concatenate((out.tau, out.feedforward, out.feedback)))
+        parts = (np.concatenate((out.tau, out.feedforward, out.feedback), out=self._parts) if self.preallocate
+                 else np.concatenate((out.tau, out.feedforward, out.feedback)))
+        applied = self.delay.apply(parts)
         tau, parts = applied[:6], (applied[6:12], applied[12:])
         self.last_stamp_ns = ns
-        self.cmd_pub.publish(self.encoder.encode(ns, (), (), tau[self.order], frame))
+        data = self.encoder.encode(ns, (), (), tau[self.order], frame)
+        self.cmd_pub.publish(data)
+        if self.direct is not None:  # the composed plant takes it in this callback (exo_bringup.direct)
+            self.direct.command(data)
         self.answered += 1
         if (self.answered - 1) % self.state_every == 0:
             self.state_pub.publish(self._state_msg(time_msg(ns), t, (q_d, qd_d, qdd_d), qa, qda, tau, parts))
@@ -286,7 +315,11 @@ class Controller(Node):
 
     def close(self) -> None:
         """At the stop: what was skipped, held or left unanswered (``controller_summary``)."""
-        self.event("controller_summary", answered=self.answered, reference_mode=self.mode.value, **self.counts,
+        extra = {}
+        if self.gc_guard is not None:
+            extra = {"realtime": self.rt_report.to_dict(), "gc": self.gc_guard.stats()}
+            realtime.release(self.get_name())
+        self.event("controller_summary", answered=self.answered, reference_mode=self.mode.value, **self.counts, **extra,
                    superseded_states=self.queue.superseded,
                    held_states=self.follower.held, unanswered_states=self.follower.unanswered)
 

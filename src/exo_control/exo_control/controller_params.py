@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, one_of, permutation_of, vector
+from exo_ros_common.realtime import parameter_specs as realtime_specs
 
 from .desired import ReferenceMode
 from .gains import KD_MAX, KP_MAX, NODE, TABLE2_KD, TABLE2_KP, TORQUE_LIMIT_MAX, Gains, read_ros_parameters
@@ -85,6 +86,11 @@ CONTROLLER = NodeParameters(
         ParamSpec("state_every_n", 10, "publish the controller state for every n-th state (10: 100 Hz at "
                   "a 1 kHz loop, enough for live plots; each message costs the loop a DDS publish)",
                   integer(lo=1)),
+        # real time (issue #20 item 3; exo_ros_common.realtime): the controller does not know the loop's
+        # mode, so off by default; exo-bringup switches it on in real time
+        *realtime_specs(on_by_default=False),
+        ParamSpec("rt_preallocate", True, "hot path: the command's parts in buffers allocated before the loop "
+                  "(false: new arrays per state, as before issue #20)", read_only=True),
     ))
 
 

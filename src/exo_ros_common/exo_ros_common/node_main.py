@@ -175,9 +175,13 @@ class Composition:
         Each builds one node (a node class, typically), in this order; the first is the lead (its
         end ends the process, its exit code comes first). On the way out the nodes are closed,
         flushed, removed and destroyed in this order.
+    after_build : callable, optional
+        Called with the tuple of built nodes before they spin.
     """
 
     factories: tuple[NodeFactory, ...]
+    #: Called with the built nodes (in order) before they spin (for example to link them directly).
+    after_build: Callable[[tuple], Any] | None = None
 
     def __post_init__(self) -> None:
         if not self.factories:
@@ -260,6 +264,8 @@ def run(node_factory: Union[NodeFactory, Composition], args: list[str] | None = 
         for building in factories:
             nodes.append(building())
         building = None  # every node is built: a later failure names them
+        if composed and node_factory.after_build is not None:
+            node_factory.after_build(tuple(nodes))
         built = tuple(nodes) if composed else nodes[0]
         ex = make_executor(_executor_kind(nodes, executor))
         for node in nodes:

@@ -80,7 +80,9 @@ from exo_ros_common.interfaces import (ALIVE_QOS, CLOCK, CLOCK_QOS, CONTROL_QOS,
                                        commands_topic, controller_alive_topic)
 from exo_ros_common.messages import NameMap, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
+from exo_ros_common import realtime
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
+from exo_ros_common.wire_buffer import BufferedJointStateEncoder
 
 from .disturbances import Disturbances
 from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg, warm_up
@@ -172,7 +174,14 @@ class PlantSimulator(Node):
         self.epoch_ns = 0
         self.exit_code = 0
         self.finish_wall: float | None = None
-        self.encoder = JointStateEncoder(COORDINATE_NAMES)
+        # real time (issue #20, exo_ros_common.realtime): the process measures, applied before the
+        # calibration; what applied goes into the started and finished events
+        self.rt_settings = realtime.settings_of(p) if self.mode is Mode.REALTIME else None
+        self.rt_report: realtime.RealtimeReport | None = None
+        self.gc_guard: realtime.GcGuard | None = None
+        self.rt_direct = bool(p["rt_direct"])
+        self.direct = None  # a composed controller's direct link (exo_bringup.direct), set by the composition
+        self.encoder = (BufferedJointStateEncoder if p["rt_preallocate"] else JointStateEncoder)(COORDINATE_NAMES)
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, STATE, STREAM_QOS)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
@@ -195,13 +204,18 @@ class PlantSimulator(Node):
     # ------------------------------------------------------------------ the stepper's sink
     def state(self, stamp, names, position, velocity, effort, safe: bool) -> None:
         # serialized here (exo_ros_common.wire): a tenth of rclpy's message building + serialising
-        self.state_pub.publish(self.encoder.encode(stamp, position, velocity, effort,
-                                                   (Frame.SAFE_TORQUE if safe else Frame.NONE).value))
+        data = self.encoder.encode(stamp, position, velocity, effort, (Frame.SAFE_TORQUE if safe else Frame.NONE).value)
+        self.state_pub.publish(data)
+        if self.direct is not None:  # a composed controller answers in this callback (exo_bringup.direct)
+            self.direct.state(data)
 
     def clock(self, stamp) -> None:
         self.clock_pub.publish(ClockMsg(clock=time_msg(stamp)))
 
     def event(self, kind: str, t_s: float, **data) -> None:
+        if kind == "finished" and self.gc_guard is not None:  # under what the run was recorded
+            data = {**data, "realtime": self.rt_report.to_dict(), "gc": self.gc_guard.stats()}
+            realtime.release(self.get_name())
         self.event_pub.publish(String(data=json.dumps({"event": kind, "t_s": t_s, **data})))
         self.get_logger().info(f"event {kind} {data if data else ''}".strip())
         if kind == "finished":
@@ -391,6 +405,7 @@ class PlantSimulator(Node):
         extra = {}
         epoch_s = 0.0
         if self.mode is Mode.REALTIME:
+            self._apply_realtime()
             extra = (self.calibration or self._calibrate()).to_dict()
             epoch_s = time.monotonic() + (self.epoch_ns - time.time_ns()) * 1e-9
         flow = self.mode is Mode.LOCKSTEP and self.count_publishers(PROGRESS) > 0
@@ -406,7 +421,9 @@ class PlantSimulator(Node):
                    controller=self.law,
                    safe_torque=self.settings.safe_torque.value,
                    torque_bandwidth_hz=self.actuator.torque_bandwidth_hz if self.actuator.filtered else None,
-                   armature_kg_m2=list(self.actuator.armature_kg_m2), engine=self.plant.engine)
+                   armature_kg_m2=list(self.actuator.armature_kg_m2), engine=self.plant.engine,
+                   realtime=self.rt_report.to_dict() if self.rt_report is not None else None,
+                   direct_controller=self.direct is not None)
         if extra:
             self.event("calibration", 0.0, **extra)
             if not extra["sustainable"]:
@@ -419,6 +436,12 @@ class PlantSimulator(Node):
     # ------------------------------------------------------------------ inputs
     def on_command(self, data: bytes) -> None:
         """A command (serialized JointState: effort by joint name, stamp = the state it answers)."""
+        if self.direct is not None:
+            return  # the composed controller's commands come by direct call (exo_bringup.direct)
+        self.take_command(data)
+
+    def take_command(self, data: bytes) -> None:
+        """A command's bytes, from the subscription or a composed controller's direct link."""
         try:
             view = self.cmd_decoder.decode(data)
             idx = self.cmd_names.index(view.names)
@@ -478,11 +501,23 @@ class PlantSimulator(Node):
     def on_watchdog(self) -> None:
         if self.stepper is None:
             if self.mode is Mode.REALTIME and self.calibration is None:
+                self._apply_realtime()
                 self.calibration = self._calibrate()  # long before the first sample: the run starts on time
             self._try_start()
             return
         self._controller_presence()
         self.on_pace()
+
+    def _apply_realtime(self) -> None:
+        """The process measures (once per process; a composed controller may have applied them),
+        before the calibration so that it measures the period under them; one warning line for
+        what did not apply (the run goes on)."""
+        if self.rt_settings is None or self.rt_report is not None:
+            return
+        self.rt_report, self.gc_guard = realtime.apply_once(self.rt_settings, self.get_name())
+        msg = self.rt_report.message()
+        if msg:
+            self.get_logger().warning(msg)
 
     def on_pace(self) -> None:
         if self.stepper is not None:

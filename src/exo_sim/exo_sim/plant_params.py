@@ -6,6 +6,7 @@ from __future__ import annotations
 from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.params import (NodeParameters, ParamSpec, integer, number, one_of,
                                    parse_topic_counts, topic_counts, vector)
+from exo_ros_common.realtime import parameter_specs as realtime_specs
 
 parse_wait = parse_topic_counts  # (the plant node parses its wait_for_topics with it)
 #: A lone plant (``ros2 run``, a user's own controller): start once someone listens to the states.
@@ -91,4 +92,12 @@ PLANT = NodeParameters(
                   integer(lo=0, hi=900)),
         ParamSpec("record_timeout_s", 10.0, "wall time to wait for a silent recorder before going on without "
                   "flow control, s", number(lo=0.0, lo_open=True, unit="s")),
+        # real time (issue #20 item 3; exo_ros_common.realtime): applied in mode realtime only
+        *realtime_specs(on_by_default=True),
+        ParamSpec("rt_preallocate", True, "hot path: serialise the states into a buffer allocated before the "
+                  "loop (false: a new message per state, as before issue #20)", read_only=True),
+        ParamSpec("rt_direct", True, "composed with its controller (exo-plant-controller): each state goes to "
+                  "the controller and its command back by a direct call in the same callback (no DDS round "
+                  "trip in the period; the topics are published as before); false: through DDS",
+                  read_only=True),
     ))

@@ -1,0 +1,78 @@
+"""The composed plant and controller linked directly: the control step and the plant step in
+one callback (issue #20 item 3).
+
+With the plant and the controller in one process (:mod:`exo_bringup.composed`), a state would
+otherwise go plant -> DDS -> the executor -> controller and its command back the same way: two
+intra-process DDS deliveries and two executor wake-ups inside every control period. The link
+hands the state's bytes from the plant's publishing callback straight to the controller's
+``on_state`` and the command's bytes straight back to the plant's ``take_command``, in the same
+callback. Both are still published as before (the recorder, a live viewer, anyone else sees the
+same topics and the bag holds the same messages); the DDS copies the two nodes would receive from
+each other are dropped unread (their subscriptions stay, so the graph looks the same).
+
+A lock-step run would recurse (state -> command -> next state -> ...) for its whole length: the
+link queues what arrives while it is delivering and delivers in a loop instead (a trampoline), so
+the stack stays flat; the chain ends where a node waits (the controller for desired samples, the
+plant for the recorder), and the executor takes over as before. What each node computes is
+unchanged: the lock-step bags equal the unlinked ones message for message
+(``test/test_graph_compose.py``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+
+class DirectLink:
+    """States from the plant to the controller and commands back, by direct call.
+
+    Parameters
+    ----------
+    plant : exo_sim.plant_node.PlantSimulator
+    controller : exo_control.controller_node.Controller
+    """
+
+    def __init__(self, plant, controller):
+        self.plant = plant
+        self.controller = controller
+        self._states: deque[bytes] = deque()
+        self._commands: deque[bytes] = deque()
+        self._busy = False
+        self.states = 0
+        self.commands = 0
+        plant.direct = self
+        controller.direct = self
+
+    def state(self, data: bytes) -> None:
+        """The plant published a state (serialized JointState): the controller answers it."""
+        self.states += 1
+        self._states.append(data)
+        self._pump()
+
+    def command(self, data: bytes) -> None:
+        """The controller published a command: the plant takes it."""
+        self.commands += 1
+        self._commands.append(data)
+        self._pump()
+
+    def _pump(self) -> None:
+        if self._busy:  # called from inside a delivery: the loop below takes it
+            return
+        self._busy = True
+        try:
+            while self._states or self._commands:
+                if self._commands:  # the answer first: the plant steps on it, then its next state
+                    self.plant.take_command(self._commands.popleft())
+                else:
+                    self.controller.on_state(self._states.popleft())
+        finally:
+            self._busy = False
+
+
+def link(nodes: tuple) -> DirectLink | None:
+    """Link the composed plant (``nodes[0]``) and controller (``nodes[1]``) unless the plant's
+    ``rt_direct`` parameter is false (then they talk through DDS, as separate processes do)."""
+    plant, controller = nodes[0], nodes[1]
+    if not plant.rt_direct:
+        return None
+    return DirectLink(plant, controller)

@@ -1,0 +1,374 @@
+"""Real-time measures of a node process (ROS-free): CPU pinning, SCHED_FIFO, mlockall, the GC.
+
+What real-time ROS 2 practice does for a control loop (ros2 ``realtime_support``, the
+``pendulum_control`` demo's ``rttest``): lock the process's memory (no page fault in the loop),
+run its threads under a real-time scheduling policy (the loop preempts ordinary processes), pin
+them to a CPU (no migration, warm caches), and keep the garbage collector out of the loop. Each
+is a separate measure here, each can be switched off (an ablation measures them one by one), and
+each has a typed outcome: applied, off, not permitted (EPERM: an unprivileged user, the usual case
+on a desktop), not available (the OS or the Python build lacks it). A measure that cannot apply
+never fails the run: :meth:`RealtimeReport.message` is the one line that says what did not apply.
+
+The process measures act on every thread of the process that exists when they are applied
+(``/proc/self/task``: the DDS middleware's receive and event threads too); threads created later
+inherit the policy and the affinity from the thread that creates them. They are applied once per
+process (:func:`apply_once`): the nodes of a composed process share them.
+
+The GC (:class:`GcGuard`): ``freeze`` moves every object of the start-up into the permanent
+generation (a collection never scans them again); ``freeze_disable`` also disables automatic
+collection for the run (the nodes' hot paths make no reference cycles worth collecting: the
+objects left uncollected are counted at the end, :meth:`GcGuard.stats`), and collects once at the
+end (a safe point). Every collection during the run is timed (``gc.callbacks``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import enum
+import errno
+import gc
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+#: mlockall flags (Linux, <sys/mman.h>): lock what is mapped now and what will be.
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+class Measure(enum.Enum):
+    """The process measures, in the order they are applied."""
+
+    MLOCKALL = "mlockall"
+    AFFINITY = "affinity"
+    FIFO = "sched_fifo"
+    GC = "gc"
+
+
+class Outcome(enum.Enum):
+    """What became of one measure."""
+
+    APPLIED = "applied"
+    OFF = "off"                      # switched off by its parameter
+    NOT_PERMITTED = "not_permitted"  # EPERM / EACCES (an unprivileged user)
+    NOT_AVAILABLE = "not_available"  # the OS or this Python lacks it, or an invalid request
+
+
+class GcMode(enum.Enum):
+    """How the garbage collector runs during a real-time run."""
+
+    FREEZE_DISABLE = "freeze_disable"  # start-up frozen, no automatic collection in the run
+    FREEZE = "freeze"                  # start-up frozen, automatic collection as usual
+    DEFAULT = "default"                # Python's own behaviour (the ablation's reference)
+
+
+@dataclass(frozen=True)
+class MeasureResult:
+    """One measure's outcome; ``detail`` says what was applied or why not (for people: no
+    behaviour depends on its wording, only on ``outcome``)."""
+
+    measure: Measure
+    outcome: Outcome
+    detail: str = ""
+
+    def to_dict(self) -> dict[str, str]:
+        return {"outcome": self.outcome.value, "detail": self.detail}
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """Which measures to apply.
+
+    Attributes
+    ----------
+    cpus : tuple of int
+        CPUs to pin the process's threads to, by index into the CPUs this process may use (its
+        affinity at start): ``-1`` is the last one (Python's indexing); empty: no pinning.
+    fifo_priority : int
+        SCHED_FIFO priority, 1-99; 0: no real-time policy.
+    mlockall : bool
+        Lock the process's memory (current and future pages).
+    gc : GcMode
+    """
+
+    cpus: tuple[int, ...] = (-1,)
+    fifo_priority: int = 50
+    mlockall: bool = True
+    gc: GcMode = GcMode.FREEZE_DISABLE
+
+    def __post_init__(self) -> None:
+        if not all(isinstance(c, int) and not isinstance(c, bool) for c in self.cpus):
+            raise ValueError(f"rt_cpus: expected a list of CPU indices (integers), got {list(self.cpus)!r}")
+        if not (isinstance(self.fifo_priority, int) and 0 <= self.fifo_priority <= 99):
+            raise ValueError(f"rt_fifo_priority: expected an integer 0-99 (0: none), got {self.fifo_priority!r}")
+
+    @classmethod
+    def from_parameters(cls, p: Mapping[str, Any]) -> "RealtimeSettings":
+        """From a node's ``rt_*`` parameters (:data:`PARAMETER_SPECS`)."""
+        return cls(cpus=tuple(int(c) for c in p["rt_cpus"]), fifo_priority=int(p["rt_fifo_priority"]),
+                   mlockall=bool(p["rt_mlockall"]), gc=GcMode(p["rt_gc"]))
+
+
+@dataclass(frozen=True)
+class RealtimeReport:
+    """The outcome of every measure (what a run was recorded under)."""
+
+    results: tuple[MeasureResult, ...]
+
+    def outcome(self, measure: Measure) -> Outcome:
+        return next(r.outcome for r in self.results if r.measure is measure)
+
+    def to_dict(self) -> dict[str, dict[str, str]]:
+        return {r.measure.value: r.to_dict() for r in self.results}
+
+    def message(self) -> str | None:
+        """One line naming the measures that were asked for and did not apply (None: all did)."""
+        missing = [f"{r.measure.value} {r.outcome.value.replace('_', ' ')} ({r.detail})" for r in self.results
+                   if r.outcome in (Outcome.NOT_PERMITTED, Outcome.NOT_AVAILABLE)]
+        return ("real-time measures not applied: " + "; ".join(missing)) if missing else None
+
+
+def _denied(exc: OSError) -> bool:
+    return exc.errno in (errno.EPERM, errno.EACCES)
+
+
+def _threads() -> list[int]:
+    """Thread ids of this process that the measures move: the main thread and every native thread
+    (the DDS middleware's, rclpy's executor), not the Python worker threads a node started (a
+    start-up computation in a pool must not hold a pinned real-time CPU; they keep the ordinary
+    policy). The calling thread alone where /proc is missing."""
+    import threading
+
+    workers = {t.native_id for t in threading.enumerate() if t is not threading.main_thread()}
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task") if int(t) not in workers)
+    except OSError:
+        return [0]
+
+
+@dataclass
+class System:
+    """The OS calls the measures use (tests give fakes: EPERM, missing calls)."""
+
+    setaffinity: Callable[[int, set], None] | None = getattr(os, "sched_setaffinity", None)
+    getaffinity: Callable[[int], set] | None = getattr(os, "sched_getaffinity", None)
+    setscheduler: Callable[..., None] | None = getattr(os, "sched_setscheduler", None)
+    fifo: int | None = getattr(os, "SCHED_FIFO", None)
+    mlockall: Callable[[int], int] | None = None   # returns 0 or -1 with errno (libc); None: look it up
+    threads: Callable[[], list[int]] = _threads
+
+    def libc_mlockall(self) -> Callable[[int], int] | None:
+        if self.mlockall is not None:
+            return self.mlockall
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+            fn = libc.mlockall
+        except (OSError, AttributeError):
+            return None
+
+        def call(flags: int) -> int:
+            r = fn(flags)
+            if r != 0:
+                e = ctypes.get_errno()
+                raise OSError(e, os.strerror(e))
+            return r
+
+        return call
+
+
+def _mlockall(s: RealtimeSettings, sys_: System) -> MeasureResult:
+    if not s.mlockall:
+        return MeasureResult(Measure.MLOCKALL, Outcome.OFF)
+    call = sys_.libc_mlockall()
+    if call is None:
+        return MeasureResult(Measure.MLOCKALL, Outcome.NOT_AVAILABLE, "no mlockall in this C library")
+    try:
+        call(MCL_CURRENT | MCL_FUTURE)
+    except OSError as exc:
+        outcome = Outcome.NOT_PERMITTED if _denied(exc) or exc.errno == errno.ENOMEM else Outcome.NOT_AVAILABLE
+        return MeasureResult(Measure.MLOCKALL, outcome, f"errno {errno.errorcode.get(exc.errno, exc.errno)}: "
+                                                         f"{exc.strerror}")
+    return MeasureResult(Measure.MLOCKALL, Outcome.APPLIED, "MCL_CURRENT | MCL_FUTURE")
+
+
+def _affinity(s: RealtimeSettings, sys_: System) -> MeasureResult:
+    if not s.cpus:
+        return MeasureResult(Measure.AFFINITY, Outcome.OFF)
+    if sys_.setaffinity is None or sys_.getaffinity is None:
+        return MeasureResult(Measure.AFFINITY, Outcome.NOT_AVAILABLE, "no sched_setaffinity on this OS")
+    allowed = sorted(sys_.getaffinity(0))
+    try:
+        cpus = {allowed[i] for i in s.cpus}
+    except IndexError:
+        return MeasureResult(Measure.AFFINITY, Outcome.NOT_AVAILABLE,
+                             f"rt_cpus {list(s.cpus)}: this process may use {len(allowed)} CPU(s) {allowed}")
+    try:
+        for tid in sys_.threads():
+            try:
+                sys_.setaffinity(tid, cpus)
+            except ProcessLookupError:
+                continue  # a thread that ended meanwhile
+    except OSError as exc:
+        outcome = Outcome.NOT_PERMITTED if _denied(exc) else Outcome.NOT_AVAILABLE
+        return MeasureResult(Measure.AFFINITY, outcome, f"errno {errno.errorcode.get(exc.errno, exc.errno)}: "
+                                                        f"{exc.strerror}")
+    return MeasureResult(Measure.AFFINITY, Outcome.APPLIED, f"CPUs {sorted(cpus)} of {allowed}")
+
+
+def _fifo(s: RealtimeSettings, sys_: System) -> MeasureResult:
+    if s.fifo_priority <= 0:
+        return MeasureResult(Measure.FIFO, Outcome.OFF)
+    if sys_.setscheduler is None or sys_.fifo is None:
+        return MeasureResult(Measure.FIFO, Outcome.NOT_AVAILABLE, "no sched_setscheduler / SCHED_FIFO on this OS")
+    try:
+        for tid in sys_.threads():
+            try:
+                sys_.setscheduler(tid, sys_.fifo, os.sched_param(s.fifo_priority))
+            except ProcessLookupError:
+                continue
+    except OSError as exc:
+        outcome = Outcome.NOT_PERMITTED if _denied(exc) else Outcome.NOT_AVAILABLE
+        return MeasureResult(Measure.FIFO, outcome, f"errno {errno.errorcode.get(exc.errno, exc.errno)}: "
+                                                    f"{exc.strerror}")
+    return MeasureResult(Measure.FIFO, Outcome.APPLIED, f"priority {s.fifo_priority}")
+
+
+class GcGuard:
+    """The garbage collector during a run: frozen start-up, collection off or on, every pause timed."""
+
+    def __init__(self, mode: GcMode):
+        self.mode = mode
+        self.collections = 0
+        self.pause_s_total = 0.0
+        self.pause_s_max = 0.0
+        self._t0: float | None = None
+        self.frozen = 0
+        self.active = False
+
+    def _callback(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0 = time.perf_counter()
+        elif self._t0 is not None:
+            d = time.perf_counter() - self._t0
+            self._t0 = None
+            self.collections += 1
+            self.pause_s_total += d
+            self.pause_s_max = max(self.pause_s_max, d)
+
+    def start(self) -> MeasureResult:
+        """At the run's start (after start-up): freeze and disable as the mode says; from now on
+        every collection is timed."""
+        if not self.active:
+            self.active = True
+            if self.mode is not GcMode.DEFAULT:
+                gc.collect()
+                gc.freeze()
+                self.frozen = gc.get_freeze_count()
+            if self.mode is GcMode.FREEZE_DISABLE:
+                gc.disable()
+            gc.callbacks.append(self._callback)  # the run's collections from here on
+        if self.mode is GcMode.DEFAULT:
+            return MeasureResult(Measure.GC, Outcome.OFF, "automatic collection")
+        what = "frozen" + (", no collection in the run" if self.mode is GcMode.FREEZE_DISABLE else "")
+        return MeasureResult(Measure.GC, Outcome.APPLIED, f"{self.frozen} start-up objects {what}")
+
+    def stats(self) -> dict[str, Any]:
+        """What the GC did since :meth:`start` (for the ``finished`` event)."""
+        return {"mode": self.mode.value, "collections": self.collections,
+                "pause_ms_max": self.pause_s_max * 1e3, "pause_ms_total": self.pause_s_total * 1e3,
+                "uncollected_objects": sum(gc.get_count())}
+
+    def stop(self) -> None:
+        """At the run's end (a safe point): collection back on, and one collection."""
+        if not self.active:
+            return
+        self.active = False
+        if self.mode is GcMode.FREEZE_DISABLE:
+            gc.enable()
+        try:
+            gc.callbacks.remove(self._callback)
+        except ValueError:
+            pass
+
+
+@dataclass
+class _Applied:
+    settings: RealtimeSettings
+    report: RealtimeReport
+    gc: GcGuard
+    users: list = field(default_factory=list)
+
+
+_PROCESS: _Applied | None = None
+
+
+def apply(settings: RealtimeSettings, system: System | None = None) -> tuple[RealtimeReport, GcGuard]:
+    """Apply every measure of ``settings`` to this process now; (the report, the GC guard)."""
+    sys_ = system or System()
+    results = [_mlockall(settings, sys_), _affinity(settings, sys_), _fifo(settings, sys_)]
+    guard = GcGuard(settings.gc)
+    results.append(guard.start())
+    return RealtimeReport(tuple(results)), guard
+
+
+def apply_once(settings: RealtimeSettings, user: str = "") -> tuple[RealtimeReport, GcGuard]:
+    """:func:`apply`, once per process (the nodes of a composed process share the measures: the
+    first node's settings hold; a later node's differing settings are said in the report)."""
+    global _PROCESS
+    if _PROCESS is None:
+        report, guard = apply(settings)
+        _PROCESS = _Applied(settings, report, guard)
+    _PROCESS.users.append(user)
+    return _PROCESS.report, _PROCESS.gc
+
+
+def release(user: str = "") -> None:
+    """A node's run ended: once every node that applied the measures has, the GC runs again."""
+    global _PROCESS
+    if _PROCESS is None:
+        return
+    if user in _PROCESS.users:
+        _PROCESS.users.remove(user)
+    if not _PROCESS.users:
+        _PROCESS.gc.stop()
+
+
+def parameter_specs(on_by_default: bool = True):
+    """The ``rt_*`` parameters of a node (:class:`exo_ros_common.params.ParamSpec` entries)."""
+    from .params import ParamSpec, integer, one_of
+
+    def cpus_check(v):
+        from .params import as_list
+
+        v = as_list(v)
+        if isinstance(v, list) and all(isinstance(c, int) and not isinstance(c, bool) for c in v):
+            return None
+        return f"expected a list of CPU indices (integers; -1 the last CPU; [] no pinning), got {v!r}"
+
+    return (
+        ParamSpec("rt_measures", bool(on_by_default), "real time: apply the process measures below "
+                  "(exo_ros_common.realtime); false: none of them", read_only=True),
+        ParamSpec("rt_cpus", [-1], "real time: pin the process's threads to these CPUs (indices into the CPUs "
+                  "it may use, -1 the last; [] no pinning)", cpus_check, read_only=True),
+        ParamSpec("rt_fifo_priority", 50, "real time: SCHED_FIFO priority of the process's threads (1-99; 0 none)",
+                  integer(lo=0, hi=99), read_only=True),
+        ParamSpec("rt_mlockall", True, "real time: lock the process's memory (mlockall)", read_only=True),
+        ParamSpec("rt_gc", GcMode.FREEZE_DISABLE.value, "real time: garbage collector during the run: "
+                  "freeze_disable | freeze | default", one_of(*(m.value for m in GcMode)), read_only=True),
+    )
+
+
+def off() -> RealtimeSettings:
+    """Every measure off (the ablation's reference)."""
+    return RealtimeSettings(cpus=(), fifo_priority=0, mlockall=False, gc=GcMode.DEFAULT)
+
+
+def settings_of(p: Mapping[str, Any]) -> RealtimeSettings | None:
+    """A node's settings from its parameters; None when ``rt_measures`` is false."""
+    return RealtimeSettings.from_parameters(p) if p.get("rt_measures") else None
+
+
+__all__: Sequence[str] = ("GcGuard", "GcMode", "Measure", "MeasureResult", "Outcome", "RealtimeReport",
+                          "RealtimeSettings", "System", "apply", "apply_once", "off", "parameter_specs",
+                          "release", "settings_of")
