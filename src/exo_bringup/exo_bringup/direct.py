@@ -10,12 +10,15 @@ callback. Both are still published as before (the recorder, a live viewer, anyon
 same topics and the bag holds the same messages); the DDS copies the two nodes would receive from
 each other are dropped unread (their subscriptions stay, so the graph looks the same).
 
-A lock-step run would recurse (state -> command -> next state -> ...) for its whole length: the
-link queues what arrives while it is delivering and delivers in a loop instead (a trampoline), so
-the stack stays flat; the chain ends where a node waits (the controller for desired samples, the
-plant for the recorder), and the executor takes over as before. What each node computes is
-unchanged: the lock-step bags equal the unlinked ones message for message
-(``test/test_graph_compose.py``).
+Neither node is re-entered: what a node publishes while it runs is queued, and delivered once
+its call has returned (the plant's: every call into its stepper, :class:`StepperGuard`; the
+controller's: its callbacks that answer states, :meth:`DirectLink.flush`). A lock-step run would
+otherwise recurse (state -> command -> next state -> ...) for its whole length: the link delivers
+in a loop instead (a trampoline), so the stack stays flat; the chain ends where a node waits (the
+controller for desired samples, the plant for the recorder), and the executor takes over as
+before. What each node computes is unchanged: the lock-step bags equal the unlinked ones message
+for message (``test/test_graph_compose.py``). In real time a state is answered right after the
+plant's timer call that published it, before the next period is due.
 """
 
 from __future__ import annotations
@@ -44,19 +47,20 @@ class DirectLink:
         controller.direct = self
 
     def state(self, data: bytes) -> None:
-        """The plant published a state (serialized JointState): the controller answers it."""
+        """The plant published a state (serialized JointState): the controller answers it once the
+        plant's call has returned."""
         self.states += 1
         self._states.append(data)
-        self._pump()
 
     def command(self, data: bytes) -> None:
-        """The controller published a command: the plant takes it."""
+        """The controller published a command: the plant takes it once the controller's call has
+        returned."""
         self.commands += 1
         self._commands.append(data)
-        self._pump()
 
-    def _pump(self) -> None:
-        if self._busy:  # called from inside a delivery: the loop below takes it
+    def flush(self) -> None:
+        """Deliver what is queued, in a loop (a no-op inside a delivery: the loop takes it)."""
+        if self._busy:
             return
         self._busy = True
         try:
@@ -67,6 +71,45 @@ class DirectLink:
                     self.controller.on_state(self._states.popleft())
         finally:
             self._busy = False
+
+    def guard(self, stepper) -> "StepperGuard":
+        """The plant's stepper, delivering after each call into it."""
+        return StepperGuard(stepper, self)
+
+
+#: The stepper's methods that may publish a state (through the plant's sink). Not
+#: ``set_max_command_age``: the plant calls it from a worker thread too (the law's age computed),
+#: and a delivery must stay on the executor's thread.
+_STEPPER_CALLS = frozenset(("start", "on_command", "on_timer", "on_progress", "on_controller", "abort"))
+
+
+class StepperGuard:
+    """A :class:`exo_sim.stepping.Stepper` whose calls, once the outermost returns, flush the link
+    (every other attribute is the stepper's)."""
+
+    def __init__(self, stepper, link: DirectLink):
+        object.__setattr__(self, "_stepper", stepper)
+        object.__setattr__(self, "_link", link)
+        object.__setattr__(self, "_depth", 0)
+
+    def __getattr__(self, name):
+        value = getattr(self._stepper, name)
+        if name not in _STEPPER_CALLS:
+            return value
+
+        def call(*args, **kwargs):
+            object.__setattr__(self, "_depth", self._depth + 1)
+            try:
+                return value(*args, **kwargs)
+            finally:
+                object.__setattr__(self, "_depth", self._depth - 1)
+                if self._depth == 0:
+                    self._link.flush()
+
+        return call
+
+    def __setattr__(self, name, value):
+        setattr(self._stepper, name, value)
 
 
 def link(nodes: tuple) -> DirectLink | None:

@@ -225,6 +225,8 @@ class Controller(Node):
         data = self.queue.take()
         if data is not None:
             self.on_state(data)
+            if self.direct is not None:  # its command to the composed plant, now that this call is done
+                self.direct.flush()
 
     # ------------------------------------------------------------------ states
     def on_state_message(self, data: bytes) -> None:
@@ -291,6 +293,8 @@ class Controller(Node):
         data = self.queue.take()
         if data is not None:
             self.on_state(data)
+            if self.direct is not None:
+                self.direct.flush()
 
     def _state_msg(self, stamp, t, desired, qa, qda, tau, parts) -> JointTrajectory:
         """The controller state (exo_ros_common.interfaces): reference, feedback, error, output,

@@ -410,6 +410,8 @@ class PlantSimulator(Node):
             epoch_s = time.monotonic() + (self.epoch_ns - time.time_ns()) * 1e-9
         flow = self.mode is Mode.LOCKSTEP and self.count_publishers(PROGRESS) > 0
         self.stepper = Stepper(self.plant, self.settings, self, self.end_k, self.epoch_ns, epoch_s, flow)
+        if self.direct is not None:  # a composed controller answers after each call (exo_bringup.direct)
+            self.stepper = self.direct.guard(self.stepper)
         self.stepper.on_controller(self.controller_alive(), time.monotonic())
         self.stepper.set_max_command_age(self.command_age)
         self.event("started", 0.0, mode=self.mode.value, subject=self.model.subject.name,
