@@ -170,17 +170,28 @@ def _processes(pids: Path) -> dict[str, int]:
             for pid, n in nodes.items()}
 
 
+def _schedstat(pid: int) -> tuple[int, int, int] | None:
+    """The main thread's (on-CPU ns, run-queue wait ns, time slices) from /proc (schedstat)."""
+    try:
+        a, b, c = Path(f"/proc/{pid}/task/{pid}/schedstat").read_text().split()[:3]
+        return int(a), int(b), int(c)
+    except (OSError, ValueError):
+        return None
+
+
 def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | None = None,
-            profile: bool = False, compose: bool = False) -> tuple[Path, dict, dict, dict]:
+            profile: bool = False, compose: bool = False, params: Path | None = None,
+            sched: dict | None = None) -> tuple[Path, dict, dict, dict]:
     """One exo-bringup run as a subprocess (``compose``: the plant and the controller in one
-    process); (bag, CPU seconds per node process, CPU seconds per process and thread group,
-    py-spy files per process)."""
+    process; ``params``: one more parameter file); (bag, CPU seconds per node process, CPU seconds
+    per process and thread group, py-spy files per process). ``sched``, if given, gets per process
+    the main thread's (on-CPU s, run-queue wait s, time slices) over the run."""
     out = Path(tempfile.mkdtemp(prefix="exo_bench_graph_"))
     cmd = [sys.executable, "-m", "exo_bringup.entry", "bringup", "--controller", law, "--mode", mode,
            "--control-rate", str(rate), "--cycles", str(cycles), "--bag-dir", str(out), "--no-analyze",
            # (exo-bringup composes by default since issue #20; a --compare-env commit before that
            # rejects --separate: pass --compose only there, by an older bench)
-           *(["--compose"] if compose else ["--separate"])]
+           *(["--compose"] if compose else ["--separate"]), *(["--params-file", str(params)] if params else [])]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env={**os.environ, **(env_extra or {})})
     first = p.stdout.readline()
@@ -205,6 +216,10 @@ def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | Non
                         continue  # gone (a zombie keeps only its main thread: not a reading)
                     at_start.setdefault(name, v)
                     cpu[name] = v - at_start[name]
+                    ss = _schedstat(int(pid))
+                    if sched is not None and ss is not None:
+                        first = sched.setdefault(name + ".start", ss)
+                        sched[name] = tuple((x - y) * (1e-9 if i < 2 else 1) for i, (x, y) in enumerate(zip(ss, first)))
                     threads_start.setdefault(name, th)
                     threads.setdefault(name, {}).update(th)
                     if profile and name not in spies and _py_spy():
@@ -262,7 +277,7 @@ def lockstep(args) -> None:
         for name, env, composed in variants[k:] + variants[:k]:
             r = res[name]
             before = pingpong(PINGPONG_ROUND_TRIPS, env)
-            bag, cpu, threads, spies = one_run("lockstep", 1000.0, args.cycles, "ct", env, args.profile, composed)
+            bag, cpu, threads, spies = one_run("lockstep", 1000.0, args.cycles, "ct", env, args.profile, composed)  # noqa
             r["loads"].append(os.getloadavg()[0])
             # the run's reference: the ping-pongs just before and just after it (the machine's
             # other load moves the ping-pong 2x within minutes)
@@ -309,6 +324,143 @@ def lockstep(args) -> None:
                                 for o, v in sorted(vals.items(), key=lambda x: -x[1]) if v >= 0.005))
 
 
+#: The real-time ablation (issue #20 item 3): every measure switched off alone, and all of them,
+#: for the composed process (exo-bringup's default) and the four processes; parameters of the
+#: plant (p) and the controller (c) (exo_ros_common.realtime, config/plant.yaml).
+_OFF = {"rt_cpus": [], "rt_fifo_priority": 0, "rt_mlockall": False, "rt_gc": "default"}
+ABLATION = (
+    ("composed: all measures", True, {}, {}),
+    ("composed: no direct link", True, {"rt_direct": False}, {}),
+    ("composed: no preallocation", True, {"rt_preallocate": False}, {"rt_preallocate": False}),
+    ("composed: GC default", True, {"rt_gc": "default"}, {"rt_gc": "default"}),
+    ("composed: no SCHED_FIFO", True, {"rt_fifo_priority": 0}, {"rt_fifo_priority": 0}),
+    ("composed: no CPU pinning", True, {"rt_cpus": []}, {"rt_cpus": []}),
+    ("composed: no mlockall", True, {"rt_mlockall": False}, {"rt_mlockall": False}),
+    ("composed: none (as before issue #20)", True, {**_OFF, "rt_direct": False, "rt_preallocate": False},
+     {**_OFF, "rt_preallocate": False}),
+    ("separate: all measures", False, {}, {}),
+    ("separate: no SCHED_FIFO", False, {"rt_fifo_priority": 0}, {"rt_fifo_priority": 0}),
+    ("separate: no CPU pinning", False, {"rt_cpus": []}, {"rt_cpus": []}),
+    ("separate: none (as before issue #20)", False, {**_OFF, "rt_preallocate": False}, {**_OFF, "rt_preallocate": False}),
+)
+
+
+def _params_file(folder: Path, plant: dict, ctrl: dict) -> Path:
+    import yaml
+
+    path = folder / f"rt_{abs(hash((json.dumps(plant, sort_keys=True), json.dumps(ctrl, sort_keys=True))))}.yaml"
+    path.write_text(yaml.safe_dump({"plant_simulator": {"ros__parameters": plant},
+                                    "exo_controller": {"ros__parameters": ctrl}}))
+    return path
+
+
+def _ct_rmse(bag: Path) -> float | None:
+    """The run's CT RMSE over its cycles (mean of the cycles'), deg."""
+    from exo_analysis.analysis import analyze_bags
+
+    rows = analyze_bags([bag])[0]
+    vals = [r["rmse_deg"] for r in rows if r["rmse_deg"] is not None]
+    return statistics.mean(vals) if vals else None
+
+
+def ablation(args) -> str:
+    """Real-time CT runs of every :data:`ABLATION` variant, interleaved round by round (each round
+    in another order), beside one lock-step run of the same inputs (the reference RMSE); the
+    markdown section of the results."""
+    folder = Path(tempfile.mkdtemp(prefix="exo_bench_rt_"))
+    variants = [v for v in ABLATION if not args.only or any(o in v[0] for o in args.only)]
+    cycles = args.rt_cycles
+    ref_bag, *_ = one_run("lockstep", 1000.0, cycles, "ct", compose=True)
+    ref = _ct_rmse(ref_bag)
+    res = {name: [] for name, *_ in variants}
+    loads = [os.getloadavg()]
+    print(f"real-time ablation, CT 1 kHz, {cycles} cycles x {args.ablation_runs} rounds x {len(variants)} variants; "
+          f"lock-step reference RMSE {ref:.3f} deg; {_load()}", flush=True)
+    for i in range(args.ablation_runs):
+        k = i % len(variants)
+        for name, compose, plant, ctrl in variants[k:] + variants[:k]:
+            sched: dict = {}
+            bag, cpu, _, _ = one_run("realtime", 1000.0, cycles, "ct", compose=compose,
+                                     params=_params_file(folder, plant, ctrl), sched=sched)
+            fin = finished(bag)
+            fin["rmse_deg"] = _ct_rmse(bag)
+            fin["load_1min"] = os.getloadavg()[0]
+            fin["sched"] = {n: v for n, v in sched.items() if not n.endswith(".start")}
+            fin["cpu"] = cpu
+            res[name].append(fin)
+            print(f"  {name}: late {fin.get('missed_periods')}, safe {fin['safe_steps']}, latency p99 "
+                  f"{fin.get('latency_ms_p99') or float('nan'):.2f} ms, RMSE {fin['rmse_deg'] or float('nan'):.3f} "
+                  f"deg, load {fin['load_1min']:.1f}", flush=True)
+    loads.append(os.getloadavg())
+
+    def med(runs, f):
+        vals = [f(r) for r in runs]
+        vals = [v for v in vals if v is not None]
+        return statistics.median(vals) if vals else float("nan")
+
+    def wait_us(r):  # run-queue wait of the control processes' main threads per control period
+        procs = [v for n, v in r["sched"].items() if "plant" in n or "controller" in n]
+        return sum(v[1] for v in procs) / max(r["steps"], 1) * 1e6 if procs else None
+
+    lines = [f"### {args.label}", "",
+             f"`{' '.join(['python', 'bench/bench_graph.py', *sys.argv[1:]])}`, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+             f"CT at 1 kHz, {cycles} cycles ({res[variants[0][0]][0]['steps'] if res[variants[0][0]] else '?'} periods) per run, "
+             f"{args.ablation_runs} interleaved rounds of {len(variants)} variants; load average "
+             f"{' '.join(f'{x:.1f}' for x in loads[0])} at the start, {' '.join(f'{x:.1f}' for x in loads[1])} at the end, "
+             f"on {os.cpu_count()} CPUs. Medians over the rounds; lock-step reference (same inputs, composed) RMSE "
+             f"{ref:.3f} deg.", "",
+             "| variant | late periods | safe-torque periods | command timeouts | latency p50 / p99 / max, ms | "
+             "period error p99, us | CT RMSE, deg (x lock-step) | GC collections, max pause ms | run-queue wait, us/period | "
+             "1-min load | measures (plant) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name, *_ in variants:
+        runs = res[name]
+        if not runs:
+            continue
+        rm = med(runs, lambda r: r["rmse_deg"])
+        applied = runs[0].get("realtime") or {}
+        meas = ", ".join(f"{m}: {v['outcome']}" for m, v in applied.items()) or "-"
+        lines.append(
+            f"| {name} | {med(runs, lambda r: r.get('missed_periods')):.0f} | {med(runs, lambda r: r['safe_steps']):.0f} | "
+            f"{med(runs, lambda r: r.get('command_timeouts')):.0f} | "
+            f"{med(runs, lambda r: r.get('latency_ms_p50')):.2f} / {med(runs, lambda r: r.get('latency_ms_p99')):.2f} / "
+            f"{med(runs, lambda r: r.get('latency_ms_max')):.1f} | {med(runs, lambda r: r.get('period_error_us_p99')):.0f} | "
+            f"{rm:.3f} ({rm / ref:.2f}) | {med(runs, lambda r: (r.get('gc') or {}).get('collections')):.0f}, "
+            f"{med(runs, lambda r: (r.get('gc') or {}).get('pause_ms_max')):.2f} | {med(runs, wait_us):.1f} | "
+            f"{med(runs, lambda r: r['load_1min']):.1f} | {meas} |")
+    lines += ["", "Per run (late periods / safe-torque periods / latency p99 ms / RMSE deg):", ""]
+    for name, *_ in variants:
+        lines.append(f"- {name}: " + "; ".join(
+            f"{r.get('missed_periods')} / {r['safe_steps']} / {r.get('latency_ms_p99') or float('nan'):.2f} / "
+            f"{r['rmse_deg'] or float('nan'):.3f}" for r in res[name]))
+    lines.append("")
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        _write_section(Path(args.markdown), args.label, text)
+    return text
+
+
+def _write_section(path: Path, label: str, text: str) -> None:
+    """Put ``text`` (a ``### label`` section) into ``path``: in place of a section of the same
+    label, else before the ``<!-- end of bench results -->`` marker, else at the end (every other
+    part of the file is kept)."""
+    marker = "<!-- end of bench results -->"
+    old = path.read_text() if path.exists() else ""
+    head = f"### {label}\n"
+    body = text.rstrip() + "\n\n"
+    if head in old:
+        start = old.index(head)
+        ends = [x for x in (old.find("\n### ", start + len(head)), old.find(marker, start)) if x >= 0]
+        end = min(ends) + (1 if ends and old[min(ends)] == "\n" else 0) if ends else len(old)
+        new = old[:start] + body + old[end:]
+    elif marker in old:
+        new = old.replace(marker, body + marker)
+    else:
+        new = old + ("\n" if old and not old.endswith("\n") else "") + body
+    path.write_text(new)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cycles", type=int, default=4)
@@ -321,7 +473,18 @@ def main() -> None:
     ap.add_argument("--compare-env", metavar="VAR=VALUE", action="append",
                     help="also run every lock-step run and ping-pong with this variable set (interleaved; "
                          "repeatable: one variant each)")
+    ap.add_argument("--ablation", action="store_true",
+                    help="real-time ablation: CT runs of every measure switched off alone (composed and separate), "
+                         "interleaved; no other runs unless asked for")
+    ap.add_argument("--ablation-runs", type=int, default=3, help="rounds of the ablation")
+    ap.add_argument("--rt-cycles", type=int, default=2, help="cycles per real-time ablation run")
+    ap.add_argument("--only", action="append", help="ablation variants whose name contains this (repeatable)")
+    ap.add_argument("--label", default="idle", help="ablation: the section's title (e.g. 'under load')")
+    ap.add_argument("--markdown", help="ablation: write the results as a section of this file (docs/realtime.md)")
     args = ap.parse_args()
+    if args.ablation:
+        ablation(args)
+        return
     if args.lockstep_runs:
         lockstep(args)
     for law in ("ct", "pd"):

@@ -9,9 +9,9 @@ each has a typed outcome: applied, off, not permitted (EPERM: an unprivileged us
 on a desktop), not available (the OS or the Python build lacks it). A measure that cannot apply
 never fails the run: :meth:`RealtimeReport.message` is the one line that says what did not apply.
 
-The process measures act on every thread of the process that exists when they are applied
-(``/proc/self/task``: the DDS middleware's receive and event threads too); threads created later
-inherit the policy and the affinity from the thread that creates them. They are applied once per
+The process measures act on the main thread and the DDS middleware's threads that exist when they
+are applied (``/proc/self/task``; :func:`_threads` says why not the others); threads the main
+thread creates later inherit its policy and affinity. They are applied once per
 process (:func:`apply_once`): the nodes of a composed process share them.
 
 The GC (:class:`GcGuard`): ``freeze`` moves every object of the start-up into the permanent
@@ -134,17 +134,30 @@ def _denied(exc: OSError) -> bool:
 
 
 def _threads() -> list[int]:
-    """Thread ids of this process that the measures move: the main thread and every native thread
-    (the DDS middleware's, rclpy's executor), not the Python worker threads a node started (a
-    start-up computation in a pool must not hold a pinned real-time CPU; they keep the ordinary
-    policy). The calling thread alone where /proc is missing."""
-    import threading
-
-    workers = {t.native_id for t in threading.enumerate() if t is not threading.main_thread()}
+    """Thread ids of this process that the measures move: the main thread (every node callback
+    runs there) and the DDS middleware's threads (``dds.*``: receive, events, watchdog). Threads
+    that the main thread creates later (the executor's) inherit from it. Not the others: a
+    multi-threaded BLAS's workers spin while they wait for work, and under SCHED_FIFO on the
+    pinned CPU they starved the main thread for minutes (measured: a start-up ``lstsq``); nor the
+    Python worker threads a node started (a start-up computation in a pool must not hold the
+    real-time CPU). The calling thread alone where /proc is missing."""
+    pid = os.getpid()
     try:
-        return sorted(int(t) for t in os.listdir("/proc/self/task") if int(t) not in workers)
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         return [0]
+    out = []
+    for tid in sorted(tids):
+        if tid == pid:
+            out.append(tid)
+            continue
+        try:
+            comm = open(f"/proc/self/task/{tid}/comm").read().strip()
+        except OSError:
+            continue
+        if comm.startswith("dds."):
+            out.append(tid)
+    return out
 
 
 @dataclass
