@@ -67,3 +67,19 @@ def test_a_normal_realtime_run_is_unchanged():
     st, sink = run_realtime(0.4, 300, end_k=300)
     fin = sink.last("finished")
     assert st.exit_code == EXIT_OK and fin["sustained"] and fin["missed_periods"] == 0
+
+
+
+def test_shortfalls_are_typed_one_per_reason_with_the_shares():
+    """The verdict's reasons come typed too (exo-analyze reads the codes, never the sentences),
+    one code per reason, with the shares of the periods late and on the safe torque."""
+    from exo_sim.stepping import Shortfall
+
+    st, sink = _late_start(end_k=200, late_s=0.05)
+    fin = st.summary(st.run_start_s + 0.2)
+    assert len(fin["shortfalls"]) == len(fin["not_sustained"]) and not fin["sustained"]
+    assert Shortfall.SAFE_TORQUE.value in fin["shortfalls"] and Shortfall.LATE_PERIODS.value in fin["shortfalls"]
+    assert all(Shortfall(c) for c in fin["shortfalls"])
+    assert fin["safe_torque_share"] == st.stats.safe_steps / st.stats.steps
+    assert fin["late_share"] == min(st.stats.late_periods, st.stats.steps) / st.stats.steps
+    assert 0 < fin["late_share"] <= 1 and fin["safe_torque_share"] == 1.0

@@ -13,6 +13,12 @@ Examples::
     exo-analyze bags/*_pd bags/*_pd_g bags/*_ct
     exo-analyze run.mcap --json
     exo-analyze bag --state-topic /robot/joint_states --desired-topic /reference
+    exo-analyze bags/*_realtime_ct --lockstep-reference bags/*_lockstep_ct
+
+A real-time bag gets one more line (and ``realtime`` in summary.json / --json): what the run
+lost, typed (exo_analysis.realtime_loss): the periods on the safe torque and caught up late, the
+command timeouts, and with ``--lockstep-reference`` (a lock-step bag of the same inputs) its RMSE
+against the reference's.
 """
 
 from __future__ import annotations
@@ -44,9 +50,28 @@ def _parser() -> argparse.ArgumentParser:
                         "settings: one control period for this stack's plant, else 0)")
     p.add_argument("--max-gap", type=shared("max-gap"), metavar="S",
                    help="largest gap between states to interpolate across (default 2.5 control periods)")
+    p.add_argument("--lockstep-reference", type=Path, metavar="BAG",
+                   help="a lock-step bag of the same inputs: each real-time bag's RMSE against it")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--json", action="store_true", help="print every number as JSON on stdout")
     return p
+
+
+def _realtime_losses(args, rows, topics) -> dict:
+    """bag -> :class:`exo_analysis.realtime_loss.RealtimeLoss` of every real-time bag."""
+    from .analysis import load_bag
+    from .realtime_loss import realtime_loss
+
+    reference = None
+    if args.lockstep_reference is not None:
+        reference = analyze_bags([args.lockstep_reference], topics)[0]
+    out = {}
+    for bag in args.bags:
+        mine = [r for r in rows if Path(r["bag"]).resolve() == Path(bag).resolve()]
+        loss = realtime_loss(load_bag(bag, topics).events, mine, reference, str(bag))
+        if loss is not None:
+            out[str(bag)] = loss
+    return out
 
 
 def _unwritable(out: Path) -> str | None:
@@ -75,15 +100,22 @@ def main(argv: list[str] | None = None) -> int:
     if reason:  # found before reading any bag
         print(f"exo-analyze: --out {out}: {reason}", file=sys.stderr)
         return 2
+    ref = args.lockstep_reference
+    if ref is not None and not ref.exists():
+        print(f"exo-analyze: --lockstep-reference: expected a bag directory or .mcap file, got {ref} (no such path)",
+              file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     topics = Topics(args.state_topic, args.desired_topic, args.reference_topic, args.events_topic)
     rows, traces, problems = analyze_bags(args.bags, topics, effort_lag_s=args.effort_lag,
                                           max_gap_s=args.max_gap)
     summaries = summarize(rows) if rows else []
+    losses = _realtime_losses(args, rows, topics)
     files = []
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(report.to_json({"bags": [str(b) for b in args.bags],
-                                                      "problems": problems, "summaries": summaries}))
+                                                      "problems": problems, "summaries": summaries,
+                                                      "realtime": {b: v.to_dict() for b, v in losses.items()}}))
     if rows:
         files = report.write_rows(rows, out)
         (out / "table6.md").write_text(report.table6_markdown(summaries))
@@ -98,8 +130,11 @@ def main(argv: list[str] | None = None) -> int:
                 files.append(report.figure_tradeoff(summaries, rows, mode, out / f"tradeoff_{tag}.png"))
     elapsed = time.perf_counter() - t0
     if args.json:
-        print(report.to_json({"problems": problems, "summaries": summaries, "rows": rows}))
+        print(report.to_json({"problems": problems, "summaries": summaries, "rows": rows,
+                              "realtime": {b: v.to_dict() for b, v in losses.items()}}))
     else:
+        for bag, loss in losses.items():
+            print(f"{bag}: {loss.line()}")
         for bag, probs in problems.items():
             if probs:
                 print(f"{bag}:")

@@ -80,6 +80,15 @@ class Mode(enum.Enum):
     REALTIME = "realtime"
 
 
+class Shortfall(enum.Enum):
+    """Why a real-time run did not sustain its rate (the ``finished`` event's ``shortfalls``, one
+    per ``not_sustained`` reason; exo-analyze reads these, never the sentences)."""
+
+    RATE = "rate"                    # achieved below SUSTAINED_RATE_SHARE of the rate
+    LATE_PERIODS = "late_periods"    # more than SUSTAINED_LATE_SHARE of the periods caught up late
+    SAFE_TORQUE = "safe_torque"      # more than SUSTAINED_LATE_SHARE of the periods on the safe torque
+
+
 class SafeTorque(enum.Enum):
     """The torque applied when no valid command is there: ``zero`` or ``damping`` (-d qd)."""
 
@@ -549,13 +558,19 @@ class Stepper:
         requested = 1.0 / self.period_s
         periods = max(st.steps, 1)
         reasons = []  # what says the machine did not sustain the rate (never a silent degradation)
+        shortfalls = []  # the same, typed
         if published > 1 and achieved < SUSTAINED_RATE_SHARE * requested:
             reasons.append(f"achieved {achieved:.0f} Hz of {requested:g} Hz")
+            shortfalls.append(Shortfall.RATE.value)
         if st.late_periods > SUSTAINED_LATE_SHARE * periods:
             reasons.append(f"{st.late_periods} of {st.steps} periods caught up late")
+            shortfalls.append(Shortfall.LATE_PERIODS.value)
         if st.safe_steps > SUSTAINED_LATE_SHARE * periods:
             reasons.append(f"{st.safe_steps} of {st.steps} periods on the safe torque")
-        out.update(requested_rate_hz=requested, sustained=not reasons, not_sustained=reasons)
+            shortfalls.append(Shortfall.SAFE_TORQUE.value)
+        out.update(requested_rate_hz=requested, sustained=not reasons, not_sustained=reasons,
+                   shortfalls=shortfalls, safe_torque_share=st.safe_steps / periods,
+                   late_share=min(st.late_periods, st.steps) / periods)
         out.update(achieved_rate_hz=achieved,
                    period_error_us_p50=pct(err, 50), period_error_us_p99=pct(err, 99),
                    period_error_us_max=float(err.max()) if err.size else None,
