@@ -326,31 +326,41 @@ def lockstep(args) -> None:
 
 #: The real-time ablation (issue #20 item 3): every measure switched off alone, and all of them,
 #: for the composed process (exo-bringup's default) and the four processes; parameters of the
-#: plant (p) and the controller (c) (exo_ros_common.realtime, config/plant.yaml).
+#: plant, the controller and the gait player (exo_ros_common.realtime, config/plant.yaml), given
+#: as (plant, controller, player); a process-wide measure is switched off in every node.
 _OFF = {"rt_cpus": [], "rt_fifo_priority": 0, "rt_mlockall": False, "rt_gc": "default"}
+
+
+def _all(**kw) -> tuple[dict, dict, dict]:
+    return dict(kw), dict(kw), dict(kw)
+
+
 ABLATION = (
-    ("composed: all measures", True, {}, {}),
-    ("composed: no direct link", True, {"rt_direct": False}, {}),
-    ("composed: no preallocation", True, {"rt_preallocate": False}, {"rt_preallocate": False}),
-    ("composed: GC default", True, {"rt_gc": "default"}, {"rt_gc": "default"}),
-    ("composed: no SCHED_FIFO", True, {"rt_fifo_priority": 0}, {"rt_fifo_priority": 0}),
-    ("composed: no CPU pinning", True, {"rt_cpus": []}, {"rt_cpus": []}),
-    ("composed: no mlockall", True, {"rt_mlockall": False}, {"rt_mlockall": False}),
-    ("composed: none (as before issue #20)", True, {**_OFF, "rt_direct": False, "rt_preallocate": False},
-     {**_OFF, "rt_preallocate": False}),
-    ("separate: all measures", False, {}, {}),
-    ("separate: no SCHED_FIFO", False, {"rt_fifo_priority": 0}, {"rt_fifo_priority": 0}),
-    ("separate: no CPU pinning", False, {"rt_cpus": []}, {"rt_cpus": []}),
-    ("separate: none (as before issue #20)", False, {**_OFF, "rt_preallocate": False}, {**_OFF, "rt_preallocate": False}),
+    ("composed: all measures", True, ({}, {}, {})),
+    ("composed: no direct link", True, ({"rt_direct": False}, {}, {})),
+    ("composed: no preallocation", True, ({"rt_preallocate": False}, {"rt_preallocate": False}, {})),
+    ("composed: GC default", True, _all(rt_gc="default")),
+    ("composed: no SCHED_FIFO", True, _all(rt_fifo_priority=0)),
+    ("composed: no CPU pinning", True, _all(rt_cpus=[])),
+    ("composed: no mlockall", True, _all(rt_mlockall=False)),
+    ("composed: none (as before issue #20)", True, ({**_OFF, "rt_direct": False, "rt_preallocate": False},
+                                                    {**_OFF, "rt_preallocate": False}, dict(_OFF))),
+    ("separate: all measures", False, ({}, {}, {})),
+    ("separate: no SCHED_FIFO", False, _all(rt_fifo_priority=0)),
+    ("separate: no CPU pinning", False, _all(rt_cpus=[])),
+    ("separate: none (as before issue #20)", False, ({**_OFF, "rt_preallocate": False},
+                                                     {**_OFF, "rt_preallocate": False}, dict(_OFF))),
 )
 
 
-def _params_file(folder: Path, plant: dict, ctrl: dict) -> Path:
+def _params_file(folder: Path, nodes: tuple[dict, dict, dict]) -> Path:
     import yaml
 
-    path = folder / f"rt_{abs(hash((json.dumps(plant, sort_keys=True), json.dumps(ctrl, sort_keys=True))))}.yaml"
+    plant, ctrl, player = nodes
+    path = folder / f"rt_{abs(hash(json.dumps(nodes, sort_keys=True)))}.yaml"
     path.write_text(yaml.safe_dump({"plant_simulator": {"ros__parameters": plant},
-                                    "exo_controller": {"ros__parameters": ctrl}}))
+                                    "exo_controller": {"ros__parameters": ctrl},
+                                    "gait_player": {"ros__parameters": player}}))
     return path
 
 
@@ -378,10 +388,10 @@ def ablation(args) -> str:
           f"lock-step reference RMSE {ref:.3f} deg; {_load()}", flush=True)
     for i in range(args.ablation_runs):
         k = i % len(variants)
-        for name, compose, plant, ctrl in variants[k:] + variants[:k]:
+        for name, compose, nodes in variants[k:] + variants[:k]:
             sched: dict = {}
             bag, cpu, _, _ = one_run("realtime", 1000.0, cycles, "ct", compose=compose,
-                                     params=_params_file(folder, plant, ctrl), sched=sched)
+                                     params=_params_file(folder, nodes), sched=sched)
             fin = finished(bag)
             fin["rmse_deg"] = _ct_rmse(bag)
             fin["load_1min"] = os.getloadavg()[0]

@@ -17,3 +17,11 @@ gait_player:
                             # and the controller (exo-bringup: 3, with the recorder: no first sample
                             # lost); real time: phase 0 then
                             # + realtime_lead_s; [""] = no wait (no recorder in the graph)
+    # Real time (issue #20, docs/realtime.md, exo_ros_common.realtime): the process measures; off
+    # here, exo-bringup --mode realtime switches them on; outcomes in the player's realtime event.
+    rt_measures: false
+    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last; [] none)
+    rt_fifo_priority: 40    # SCHED_FIFO priority, 1-99 (below the plant's and controller's 50: the
+                            # 1 kHz loop never waits for the 100 Hz stream); 0 = ordinary scheduling
+    rt_mlockall: true
+    rt_gc: freeze_disable   # freeze_disable | freeze | default

@@ -31,10 +31,11 @@ def _run(out, *extra):
                         "--domain-id", str(domain), "--no-analyze", *extra])
     finally:
         release_domain(domain)
+    assert code in (0, 1), code
     bag = next(p for p in sorted(out.iterdir()) if p.is_dir())
     fin = [e for e in load_bag(bag).events if e.get("event") == "finished"]
     # exit 1 only for the documented case: no period ran on a command (a starved machine)
-    assert code == 0 or (code == 1 and fin and fin[-1]["reason"] == NO_COMMAND_APPLIED), code
+    assert code == 0 or (fin and fin[-1]["reason"] == NO_COMMAND_APPLIED), code
     return bag
 
 

@@ -153,6 +153,8 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
     if not lockstep:  # real time: phase 0 once the plant, controller and recorder listen, + the lead
         player["realtime_lead_s"] = float(c.realtime_lead_s)
         player["lookahead_s"] = REALTIME_LOOKAHEAD_S  # a player late by tens of ms on a busy machine
+        # the stream is in the loop: the process measures, below the plant's and the controller's priority
+        player["rt_measures"] = True  # priority: config/gait_player.yaml (40)
         # the plant starts its clock at phase 0: everything it waits for must be there first
         player["wait_for_topics"] += [w for w in GRAPH_WAIT if not w.startswith("/clock")]
     # the full graph's needs (a lone plant's defaults start on less): everyone subscribed, and

@@ -177,7 +177,7 @@ class Controller(Node):
         settings = realtime.settings_of(p)
         if settings is not None:
             self.rt_report, self.gc_guard = realtime.apply_once(settings, self.get_name())
-            self.event("realtime", **self.rt_report.to_dict())
+            self.event("realtime", node=self.get_name(), **self.rt_report.to_dict())
             msg = self.rt_report.message()
             if msg:
                 self.get_logger().warning(msg)

@@ -76,6 +76,15 @@ class GaitPlayer(Node):
         # the run starts once the subscribers are there
         self.ready_timer = self.create_timer(0.02, self.on_ready_check,  # wall time: before any /clock
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        from exo_ros_common import realtime  # the process measures (real time; a realtime event says which)
+
+        settings = realtime.settings_of(p)
+        if settings is not None:
+            report, _ = realtime.apply_once(settings, self.get_name())
+            self.event_pub.publish(String(data=json.dumps({"event": "realtime", "node": self.get_name(),
+                                                           **report.to_dict()})))
+            if report.message():
+                self.get_logger().warning(report.message())
 
     @property
     def stream(self) -> DesiredStream:

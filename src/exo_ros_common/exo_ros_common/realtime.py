@@ -347,8 +347,9 @@ def release(user: str = "") -> None:
         _PROCESS.gc.stop()
 
 
-def parameter_specs(on_by_default: bool = True):
-    """The ``rt_*`` parameters of a node (:class:`exo_ros_common.params.ParamSpec` entries)."""
+def parameter_specs(on_by_default: bool = True, fifo_priority: int = 50):
+    """The ``rt_*`` parameters of a node (:class:`exo_ros_common.params.ParamSpec` entries);
+    ``fifo_priority``: the default of ``rt_fifo_priority``."""
     from .params import ParamSpec, integer, one_of
 
     def cpus_check(v):
@@ -364,7 +365,7 @@ def parameter_specs(on_by_default: bool = True):
                   "(exo_ros_common.realtime); false: none of them", read_only=True),
         ParamSpec("rt_cpus", [-1], "real time: pin the process's threads to these CPUs (indices into the CPUs "
                   "it may use, -1 the last; [] no pinning)", cpus_check, read_only=True),
-        ParamSpec("rt_fifo_priority", 50, "real time: SCHED_FIFO priority of the process's threads (1-99; 0 none)",
+        ParamSpec("rt_fifo_priority", int(fifo_priority), "real time: SCHED_FIFO priority of the process's threads (1-99; 0 none)",
                   integer(lo=0, hi=99), read_only=True),
         ParamSpec("rt_mlockall", True, "real time: lock the process's memory (mlockall)", read_only=True),
         ParamSpec("rt_gc", GcMode.FREEZE_DISABLE.value, "real time: garbage collector during the run: "
