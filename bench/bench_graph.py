@@ -358,9 +358,10 @@ def _params_file(folder: Path, nodes: tuple[dict, dict, dict]) -> Path:
 
     plant, ctrl, player = nodes
     path = folder / f"rt_{abs(hash(json.dumps(nodes, sort_keys=True)))}.yaml"
-    path.write_text(yaml.safe_dump({"plant_simulator": {"ros__parameters": plant},
-                                    "exo_controller": {"ros__parameters": ctrl},
-                                    "gait_player": {"ros__parameters": player}}))
+    nodes = json.loads(json.dumps({"plant_simulator": {"ros__parameters": plant},  # no shared objects:
+                                   "exo_controller": {"ros__parameters": ctrl},     # rcl refuses YAML aliases
+                                   "gait_player": {"ros__parameters": player}}))
+    path.write_text(yaml.safe_dump(nodes))
     return path
 
 

@@ -100,3 +100,26 @@ def test_other_stepper_attributes_pass_through():
     g = link.guard(FakeStepper(plant))
     g.finished = True
     assert g.finished and g._stepper.finished
+
+
+def test_a_catch_up_of_several_states_has_only_the_newest_answered():
+    """Real time: a plant call that published several states (catching up) -> the controller
+    answers the newest only (keep-last 1, as its subscription); lock-step never queues two."""
+    plant = FakePlant(end=100)
+    ctrl = FakeController(plant)
+    link = DirectLink(plant, ctrl)
+
+    class CatchUp(FakeStepper):
+        def on_timer(self):
+            for k in (10, 11, 12):
+                self.plant.publish(k)
+
+        def on_command(self, k):
+            self.plant.published.append(("taken", k))
+
+    plant.stepper = link.guard(CatchUp(plant))
+    plant.stepper.on_timer()
+    # the command is delivered once the controller's call has returned (after its controller state)
+    assert plant.published == [("state", 10), ("state", 11), ("state", 12), ("command", 12),
+                               ("controller_state", 12), ("taken", 12)]
+    assert link.dropped == 2

@@ -18,7 +18,10 @@ in a loop instead (a trampoline), so the stack stays flat; the chain ends where 
 controller for desired samples, the plant for the recorder), and the executor takes over as
 before. What each node computes is unchanged: the lock-step bags equal the unlinked ones message
 for message (``test/test_graph_compose.py``). In real time a state is answered right after the
-plant's timer call that published it, before the next period is due.
+plant's timer call that published it, before the next period is due; a call that published
+several states (the plant catching up after a stall) has only the newest answered, as the
+controller's keep-last-1 subscription would (answering each stale state made a late plant later
+still: measured, docs/realtime.md). In lock-step one state is out at a time, so none is dropped.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ class DirectLink:
         self._busy = False
         self.states = 0
         self.commands = 0
+        self.dropped = 0  # states superseded before the controller took them (real-time catch-up)
         plant.direct = self
         controller.direct = self
 
@@ -68,6 +72,9 @@ class DirectLink:
                 if self._commands:  # the answer first: the plant steps on it, then its next state
                     self.plant.take_command(self._commands.popleft())
                 else:
+                    while len(self._states) > 1:  # the newest only (keep-last 1, as the subscription)
+                        self._states.popleft()
+                        self.dropped += 1
                     self.controller.on_state(self._states.popleft())
         finally:
             self._busy = False

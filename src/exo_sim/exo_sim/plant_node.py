@@ -216,6 +216,9 @@ class PlantSimulator(Node):
         if kind == "finished" and self.gc_guard is not None:  # under what the run was recorded
             data = {**data, "realtime": self.rt_report.to_dict(), "gc": self.gc_guard.stats()}
             realtime.release(self.get_name())
+        if kind == "finished" and self.direct is not None:  # what went through the composed link
+            data = {**data, "direct_link": {"states": self.direct.states, "commands": self.direct.commands,
+                                            "superseded_states": self.direct.dropped}}
         self.event_pub.publish(String(data=json.dumps({"event": kind, "t_s": t_s, **data})))
         self.get_logger().info(f"event {kind} {data if data else ''}".strip())
         if kind == "finished":
