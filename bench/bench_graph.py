@@ -328,7 +328,7 @@ def lockstep(args) -> None:
 #: for the composed process (exo-bringup's default) and the four processes; parameters of the
 #: plant, the controller and the gait player (exo_ros_common.realtime, config/plant.yaml), given
 #: as (plant, controller, player); a process-wide measure is switched off in every node.
-_OFF = {"rt_cpus": [], "rt_fifo_priority": 0, "rt_mlockall": False, "rt_gc": "default"}
+_OFF = {"rt_affinity": False, "rt_fifo_priority": 0, "rt_mlockall": False, "rt_gc": "default"}
 
 
 def _all(**kw) -> tuple[dict, dict, dict]:
@@ -341,13 +341,13 @@ ABLATION = (
     ("composed: no preallocation", True, ({"rt_preallocate": False}, {"rt_preallocate": False}, {})),
     ("composed: GC default", True, _all(rt_gc="default")),
     ("composed: no SCHED_FIFO", True, _all(rt_fifo_priority=0)),
-    ("composed: no CPU pinning", True, _all(rt_cpus=[])),
+    ("composed: no CPU pinning", True, _all(rt_affinity=False)),
     ("composed: no mlockall", True, _all(rt_mlockall=False)),
     ("composed: none (as before issue #20)", True, ({**_OFF, "rt_direct": False, "rt_preallocate": False},
                                                     {**_OFF, "rt_preallocate": False}, dict(_OFF))),
     ("separate: all measures", False, ({}, {}, {})),
     ("separate: no SCHED_FIFO", False, _all(rt_fifo_priority=0)),
-    ("separate: no CPU pinning", False, _all(rt_cpus=[])),
+    ("separate: no CPU pinning", False, _all(rt_affinity=False)),
     ("separate: none (as before issue #20)", False, ({**_OFF, "rt_preallocate": False},
                                                      {**_OFF, "rt_preallocate": False}, dict(_OFF))),
 )

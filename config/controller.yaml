@@ -73,7 +73,8 @@ exo_controller:
     # rt_measures on. Outcomes in the controller's realtime event (applied | off | not_permitted |
     # not_available).
     rt_measures: false
-    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last; [] none)
+    rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
+    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
     rt_fifo_priority: 50    # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling
     rt_mlockall: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default

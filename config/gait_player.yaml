@@ -20,7 +20,8 @@ gait_player:
     # Real time (issue #20, docs/realtime.md, exo_ros_common.realtime): the process measures; off
     # here, exo-bringup --mode realtime switches them on; outcomes in the player's realtime event.
     rt_measures: false
-    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last; [] none)
+    rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
+    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
     rt_fifo_priority: 40    # SCHED_FIFO priority, 1-99 (below the plant's and controller's 50: the
                             # 1 kHz loop never waits for the 100 Hz stream); 0 = ordinary scheduling
     rt_mlockall: true

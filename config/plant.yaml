@@ -50,7 +50,8 @@ plant_simulator:
     # process measures, each with a typed outcome in the started / finished events (applied, off,
     # not_permitted: EPERM for an unprivileged user, one warning line, the run goes on; not_available)
     rt_measures: true       # false: none of the rt_* measures below
-    rt_cpus: [-1]           # pin the process's threads to these CPUs (indices into the allowed ones; -1 the last; [] none)
+    rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
+    rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
     rt_fifo_priority: 50    # SCHED_FIFO priority of the process's threads, 1-99; 0 = ordinary scheduling
     rt_mlockall: true       # lock the process's memory (no page faults in the loop)
     rt_gc: freeze_disable   # garbage collector in the run: freeze_disable | freeze | default

@@ -92,6 +92,7 @@ def test_parameters_table_defaults_are_valid():
     assert all(s.validate(s.default) is None for s in specs.values())
     assert rt.settings_of(values) == RealtimeSettings()
     assert rt.settings_of({**values, "rt_measures": False}) is None
+    assert rt.settings_of({**values, "rt_affinity": False}).cpus == ()
     assert specs["rt_gc"].validate("never") is not None
     assert specs["rt_cpus"].validate([0, True]) is not None
 

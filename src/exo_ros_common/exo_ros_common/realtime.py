@@ -106,7 +106,8 @@ class RealtimeSettings:
     @classmethod
     def from_parameters(cls, p: Mapping[str, Any]) -> "RealtimeSettings":
         """From a node's ``rt_*`` parameters (:data:`PARAMETER_SPECS`)."""
-        return cls(cpus=tuple(int(c) for c in p["rt_cpus"]), fifo_priority=int(p["rt_fifo_priority"]),
+        cpus = tuple(int(c) for c in p["rt_cpus"]) if p.get("rt_affinity", True) else ()
+        return cls(cpus=cpus, fifo_priority=int(p["rt_fifo_priority"]),
                    mlockall=bool(p["rt_mlockall"]), gc=GcMode(p["rt_gc"]))
 
 
@@ -363,8 +364,10 @@ def parameter_specs(on_by_default: bool = True, fifo_priority: int = 50):
     return (
         ParamSpec("rt_measures", bool(on_by_default), "real time: apply the process measures below "
                   "(exo_ros_common.realtime); false: none of them", read_only=True),
-        ParamSpec("rt_cpus", [-1], "real time: pin the process's threads to these CPUs (indices into the CPUs "
-                  "it may use, -1 the last; [] no pinning)", cpus_check, read_only=True),
+        ParamSpec("rt_affinity", True, "real time: pin the process's threads to rt_cpus (false: no pinning; "
+                  "an empty list cannot be written in a ROS parameter file)", read_only=True),
+        ParamSpec("rt_cpus", [-1], "real time: the CPUs to pin to (indices into the CPUs the process may use, "
+                  "-1 the last)", cpus_check, read_only=True),
         ParamSpec("rt_fifo_priority", int(fifo_priority), "real time: SCHED_FIFO priority of the process's threads (1-99; 0 none)",
                   integer(lo=0, hi=99), read_only=True),
         ParamSpec("rt_mlockall", True, "real time: lock the process's memory (mlockall)", read_only=True),
