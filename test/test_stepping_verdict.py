@@ -69,14 +69,13 @@ def test_a_normal_realtime_run_is_unchanged():
     assert st.exit_code == EXIT_OK and fin["sustained"] and fin["missed_periods"] == 0
 
 
-
 def test_shortfalls_are_typed_one_per_reason_with_the_shares():
     """The verdict's reasons come typed too (exo-analyze reads the codes, never the sentences),
     one code per reason, with the shares of the periods late and on the safe torque."""
     from exo_sim.stepping import Shortfall
 
     st, sink = _late_start(end_k=200, late_s=0.05)
-    fin = st.summary(st.run_start_s + 0.2)
+    fin = sink.last("finished")
     assert len(fin["shortfalls"]) == len(fin["not_sustained"]) and not fin["sustained"]
     assert Shortfall.SAFE_TORQUE.value in fin["shortfalls"] and Shortfall.LATE_PERIODS.value in fin["shortfalls"]
     assert all(Shortfall(c) for c in fin["shortfalls"])
