@@ -181,7 +181,7 @@ def _schedstat(pid: int) -> tuple[int, int, int] | None:
 
 def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | None = None,
             profile: bool = False, compose: bool = False, params: Path | None = None,
-            sched: dict | None = None) -> tuple[Path, dict, dict, dict]:
+            sched: dict | None = None, ok_codes: tuple = (0, 3)) -> tuple[Path, dict, dict, dict]:
     """One exo-bringup run as a subprocess (``compose``: the plant and the controller in one
     process; ``params``: one more parameter file); (bag, CPU seconds per node process, CPU seconds
     per process and thread group, py-spy files per process). ``sched``, if given, gets per process
@@ -236,7 +236,7 @@ def one_run(mode: str, rate: float, cycles: int, law: str, env_extra: dict | Non
     t.join()
     for sp in spy_procs:
         sp.wait(timeout=60)
-    if p.returncode not in (0, 3):
+    if p.returncode not in ok_codes:
         raise SystemExit(f"bringup failed ({p.returncode}): {first}{rest}")
     by_thread: dict[str, dict[str, float]] = {}
     for name, th in threads.items():
@@ -392,8 +392,9 @@ def ablation(args) -> str:
         for name, compose, nodes in variants[k:] + variants[:k]:
             sched: dict = {}
             bag, cpu, _, _ = one_run("realtime", 1000.0, cycles, "ct", compose=compose,
-                                     params=_params_file(folder, nodes), sched=sched)
-            fin = finished(bag)
+                                     params=_params_file(folder, nodes), sched=sched,
+                                     ok_codes=(0, 1, 3))  # 1: no period ran on a command (a starved run: a result)
+            fin = finished(bag)  # (a failed start has no finished event: that raises, as it should)
             fin["rmse_deg"] = _ct_rmse(bag)
             fin["load_1min"] = os.getloadavg()[0]
             fin["sched"] = {n: v for n, v in sched.items() if not n.endswith(".start")}
