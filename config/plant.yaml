@@ -1,6 +1,13 @@
 # Parameters of the plant simulator node (exo_sim `plant_simulator`).
 plant_simulator:
   ros__parameters:
+    plant_model: rigid      # rigid (the paper's model, one rigid body per segment) | coupled (exo_human:
+                            # human leg and exoskeleton joined by visco-elastic cuffs; docs/human_in_the_loop.md)
+    human_file: ""          # coupled: the cuff, misalignment, passive-moment, joint-damping and human_effort
+                            # parameters, one file per concern: "" = config/human.yaml (units, ranges and
+                            # sources in its comments; a value outside its range refuses the start)
+    human_step_ratio: 1.0   # coupled: h x max_rate of its RK4 sub-steps, (0, 2.5] (the accuracy/cost table
+                            # of docs/human_in_the_loop.md); the pelvis must be held, the actuator ideal
     mode: lockstep          # lockstep (simulated time, deterministic) | realtime (wall clock)
     subject: M01            # the simulated subject: preset (M01 M02 P01 P02 P03) or YAML path
     exoskeleton: true       # add the exoskeleton component masses

@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>exo_dynamics</exec_depend>
+  <exec_depend>exo_human</exec_depend>
   <exec_depend>exo_ros_common</exec_depend>
   <exec_depend>exo_control</exec_depend>
   <exec_depend>exo_gait_player</exec_depend>

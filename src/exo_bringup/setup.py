@@ -19,7 +19,7 @@ setup(
         (f"share/{PACKAGE}/config", PARAMS_FILES),
         (f"share/{PACKAGE}/config/foxglove", ["../../config/foxglove/exo_run.json"]),  # the run's layout
     ],
-    install_requires=["setuptools", "exo_dynamics", "exo_ros_common", "exo_control", "exo_gait_player", "exo_sim", "exo_bag", "exo_analysis", "PyYAML"],
+    install_requires=["setuptools", "exo_dynamics", "exo_human", "exo_ros_common", "exo_control", "exo_gait_player", "exo_sim", "exo_bag", "exo_analysis", "PyYAML"],
     zip_safe=False,
     maintainer="exo-stack maintainers",
     maintainer_email="maintainers@exo-stack.invalid",

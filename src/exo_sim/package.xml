@@ -8,11 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>exo_dynamics</exec_depend>
+  <exec_depend>exo_human</exec_depend>
   <exec_depend>exo_ros_common</exec_depend>
   <exec_depend>exo_control</exec_depend>
   <exec_depend>exo_gait_player</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -6,7 +6,11 @@ overall (the same code as ``exo-experiment``), and writes into ``--out`` (defaul
 ``analysis`` folder beside the first bag) ``results.csv`` / ``results.json`` (every number),
 ``table6.md``, ``table7.md`` and the figures (tracking overlays of the laws, error over the gait
 cycle, per-joint RMSE and torque RMS bars, accuracy-energy trade-off). With several bags (the
-PD, PD+G and CT runs) the tables show the improvement against PD, paired cycle by cycle.
+PD, PD+G and CT runs) the tables show the improvement against PD, paired cycle by cycle. Bags of
+the coupled plant (``exo-bringup --plant-model coupled``) also give ``interaction.csv`` /
+``interaction.json`` / ``interaction.md`` (per cycle: each cuff's normal and tangential force RMS
+and peak, N; the human's joint tracking error beside the exoskeleton's, deg) and one
+``interaction_<i>.png`` per bag (:mod:`exo_analysis.interaction`).
 
 Examples::
 
@@ -96,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                     files.append(report.figure_error_cycle(traces, cond, mode, out / f"error_cycle_{ci}_{tag}.png"))
                 files.append(report.figure_joint_bars(summaries, mode, out / f"joint_bars_{tag}.png"))
                 files.append(report.figure_tradeoff(summaries, rows, mode, out / f"tradeoff_{tag}.png"))
+    inter_rows = _interaction(args.bags, problems, out, files, not args.no_figures)
     elapsed = time.perf_counter() - t0
     if args.json:
         print(report.to_json({"problems": problems, "summaries": summaries, "rows": rows}))
@@ -105,6 +110,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{bag}:")
                 for p in probs:
                     print(f"  - {p}")
+        if inter_rows:
+            from .interaction import interaction_markdown
+
+            print(interaction_markdown(inter_rows))
         if summaries:
             print(report.table6_markdown(summaries))
             print(report.table7_markdown(summaries, with_paper=False))
@@ -114,6 +123,30 @@ def main(argv: list[str] | None = None) -> int:
             print(f"nothing to analyse: no bag had matching desired and measured streams "
                   f"(problems in {out}/summary.json)")
     return 0 if rows else 1
+
+
+def _interaction(bags, problems: dict, out: Path, files: list, figures: bool) -> list:
+    """The coupled plant's interaction rows of every bag (none for rigid-plant bags), written."""
+    from exo_study import report
+
+    from .interaction import analyze_interaction, figure_interaction, interaction_markdown
+
+    rows = []
+    for i, bag in enumerate(bags):
+        probs = problems.setdefault(str(bag), [])
+        try:
+            r, trace = analyze_interaction(bag, probs)
+        except Exception as exc:  # noqa: BLE001 - a damaged bag is reported, never a traceback
+            probs.append(f"interaction analysis failed: {type(exc).__name__}: {exc}")
+            continue
+        if r and figures:
+            files.append(figure_interaction(r, trace, out / f"interaction_{i}.png"))
+        rows += r
+    if rows:
+        files += report.write_rows(rows, out, "interaction")
+        (out / "interaction.md").write_text(interaction_markdown(rows))
+        files.append(out / "interaction.md")
+    return rows
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -475,3 +475,39 @@ def decode_joint_trajectory(data: bytes | memoryview) -> TrajectoryMessage:
         cur.time(f"points[{i}].time_from_start")
         points.append(point)
     return TrajectoryMessage(sec * 1_000_000_000 + nanosec, names, tuple(points))
+
+
+class WrenchMessage(NamedTuple):
+    """One decoded geometry_msgs/WrenchStamped: stamp (ns), frame_id, force and torque (3,) each
+    (N, N m)."""
+
+    stamp_ns: int
+    frame_id: str
+    force: np.ndarray
+    torque: np.ndarray
+
+
+def decode_wrench_stamped(data: bytes | memoryview) -> WrenchMessage:
+    """A serialized ``geometry_msgs/msg/WrenchStamped`` (CDR, either byte order).
+
+    Raises
+    ------
+    BagFormatError
+        The bytes are not such a message (too short, a bad string).
+    """
+    buf = bytes(data)
+    if len(buf) < 4 + 8 + 4 + 48:
+        raise BagFormatError(f"WrenchStamped: expected at least 64 bytes, got {len(buf)}")
+    endian = "<" if buf[1] == 1 else ">"
+    sec, nsec, n = struct.unpack_from(f"{endian}iII", buf, 4)
+    end = 16 + n
+    if n < 1 or end > len(buf) or buf[end - 1] != 0:
+        raise BagFormatError(f"WrenchStamped: expected a NUL-terminated frame_id of {n} bytes within the "
+                             f"{len(buf)}-byte message, got none")
+    frame = buf[16:end - 1].decode("utf-8", "replace")
+    off = end - 4
+    off += (-off) % 8
+    if 4 + off + 48 > len(buf):
+        raise BagFormatError(f"WrenchStamped: expected 6 float64 after the header, got {len(buf) - 4 - off} bytes")
+    values = np.array(struct.unpack_from(f"{endian}6d", buf, 4 + off))
+    return WrenchMessage(sec * 1_000_000_000 + nsec, frame, values[:3], values[3:])

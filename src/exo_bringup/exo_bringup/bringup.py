@@ -188,6 +188,14 @@ def validate(args) -> dict:
         if args.velocity_noise_sd:
             raise InputError(f"--velocity-noise-sd: expected 0 with --velocity-estimate (the law sees the rate "
                              f"estimated from the angles), got {args.velocity_noise_sd}")
+    if args.plant_model == "coupled":  # what the coupled plant does not model (exo_sim.coupled_plant)
+        if args.pelvis != "held":
+            raise InputError(f"--pelvis: expected held with --plant-model coupled, got {args.pelvis}")
+        if args.torque_bandwidth or args.armature:
+            raise InputError("--torque-bandwidth / --armature: expected none with --plant-model coupled (the "
+                             f"ideal actuator), got {args.torque_bandwidth or ' '.join(args.armature)}")
+    elif args.human_file:
+        raise InputError(f"--human-file: expected only with --plant-model coupled, got {args.human_file}")
     for option in ("timeout", "stop_timeout", "realtime_lead"):
         v = getattr(args, option)
         if not v > 0:
@@ -218,7 +226,8 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         controller_length_scale=tuple(args.controller_length_scale or ()),
         controller_inertia_scale=tuple(args.controller_inertia_scale or ()),
         controller_random_mismatch_percent=args.controller_random_mismatch,
-        controller_mismatch_seed=args.controller_mismatch_seed, bag_dir=str(bag_dir), compose=args.compose))
+        controller_mismatch_seed=args.controller_mismatch_seed, bag_dir=str(bag_dir), compose=args.compose,
+        plant_model=args.plant_model, human_file=str(args.human_file or "")))
 
 
 def _mismatch(args):
@@ -264,7 +273,18 @@ def _settings(args, controller: str, files: dict, ctrl: dict) -> dict:
                              "velocity_estimate_cutoff_hz": (args.velocity_estimate if args.velocity_estimate
                                                              not in (None, float("inf")) else None)},
             "gains": gains.to_dict(), "model_mismatch": _mismatch(args).to_dict(),
-            "effort_convention": EFFORT_CONVENTION.value, "started": datetime.now().isoformat(timespec="seconds")}
+            "effort_convention": EFFORT_CONVENTION.value, "started": datetime.now().isoformat(timespec="seconds"),
+            "plant_model": args.plant_model, **_human_settings(args)}
+
+
+def _human_settings(args) -> dict:
+    """The coupled plant's parameters as the bag stores them (nothing for the rigid plant)."""
+    if args.plant_model == "rigid":
+        return {}
+    from exo_human import HumanParams
+
+    params = HumanParams.load(args.human_file or None)
+    return {"human": {**params.to_dict(), "source": params.source}}
 
 
 class Graph:
@@ -557,6 +577,11 @@ def _parser() -> argparse.ArgumentParser:
                         "(interpolated, default), fd (finite differences), exact (the analytic reference, "
                         "the paper's protocol as a continuous-time law), hold (the 100 Hz table held)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--plant-model", choices=("rigid", "coupled"), default="rigid",
+                   help="the plant: rigid (the paper's model) | coupled (human leg and exoskeleton joined by "
+                        "cuffs: docs/human_in_the_loop.md; its cuff, human and interaction topics recorded)")
+    p.add_argument("--human-file", type=Path, metavar="YAML",
+                   help="the coupled plant's parameters (default config/human.yaml; units and ranges there)")
     p.add_argument("--realtime-lead", type=shared("realtime-lead"), default=1.0,
                    help="real time: s from 'every node is connected' to phase 0")
     p.add_argument("--params-file", action="append", default=[], help="extra ROS parameter file(s)")

@@ -127,6 +127,10 @@ class RunChoices:
     controller_mismatch_seed: int = 0
     bag_dir: str = ""
     compose: bool = True
+    #: the plant (exo_sim.coupled_plant.PLANT_MODELS): rigid (the paper's) | coupled (exo_human);
+    #: human_file: the coupled plant's parameters ("" = config/human.yaml)
+    plant_model: str = "rigid"
+    human_file: str = ""
 
     @classmethod
     def field_types(cls) -> dict[str, type]:
@@ -160,6 +164,13 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
     plant = {"mode": c.mode, "subject": c.subject, "control_rate_hz": float(c.control_rate_hz),
              "seed": int(c.seed), "pelvis": c.pelvis, "wait_for_topics": list(GRAPH_WAIT),
              "desired_source": "stream", **reference}
+    recorder_topics = None
+    if c.plant_model != "rigid":  # the coupled plant's outputs: recorded, and waited for like the states
+        from exo_ros_common.topics import DEFAULT_TOPICS, human_topics
+
+        plant.update(plant_model=c.plant_model, human_file=str(Path(c.human_file).resolve()) if c.human_file else "")
+        plant["wait_for_topics"] += [f"{t}=1" for t in human_topics()]
+        recorder_topics = [f"{t}={ty}" for t, ty in {**DEFAULT_TOPICS, **human_topics()}.items()]
     if c.initial_offset_deg:
         plant["initial_offset_deg"] = [float(x) for x in c.initial_offset_deg]
     if c.torque_bandwidth_hz:
@@ -191,4 +202,6 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
     if c.torque_limit_nm:
         ctrl["torque_limit"] = [float(x) for x in c.torque_limit_nm]
     recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}
+    if recorder_topics is not None:
+        recorder["topics"] = recorder_topics
     return {RECORDER.node: recorder, PLAYER.node: player, CONTROLLER.node: ctrl, PLANT.node: plant}

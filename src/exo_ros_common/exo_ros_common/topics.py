@@ -11,6 +11,26 @@ CLOCK = "/clock"
 EVENTS = "/exo_sim/events"
 PROGRESS = "/recorder/progress"
 DEFAULT_CONTROLLER_NAME = "exo_controller"
+#: The coupled plant's human joint states (sensor_msgs/JointState; exo_sim.human_topics).
+HUMAN_STATE = "/exo_sim/human_joint_states"
+#: The coupled plant's cuffs (exo_human.CUFF_NAMES), one geometry_msgs/WrenchStamped topic each.
+CUFFS = ("l_thigh", "l_shank", "l_foot", "r_thigh", "r_shank", "r_foot")
+
+
+def cuff_topic(cuff: str) -> str:
+    """``/exo_sim/cuffs/<cuff>`` (geometry_msgs/WrenchStamped: the cuff's load on the human)."""
+    return f"/exo_sim/cuffs/{cuff}"
+
+
+def cuff_frame(cuff: str) -> str:
+    """``<cuff>_cuff``: the frame of a cuff's wrench (exo_sim.human_topics)."""
+    return f"{cuff}_cuff"
+
+
+def human_topics() -> dict:
+    """The coupled plant's extra topics and their types (recorded with plant_model coupled)."""
+    return {HUMAN_STATE: "sensor_msgs/msg/JointState",
+            **{cuff_topic(c): "geometry_msgs/msg/WrenchStamped" for c in CUFFS}}
 
 
 def commands_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:

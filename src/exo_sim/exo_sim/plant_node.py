@@ -54,6 +54,13 @@ gets the safe torque.
 Events: ``/exo_sim/events`` (std_msgs/String, JSON): started, command_age, calibration, command_timeout,
 commands_resumed, stall, recorder_stalled, diverged, finished. A malformed command, sample or
 event is logged and ignored. Parameters: :data:`exo_sim.plant_params.PLANT` (``config/plant.yaml``).
+
+``plant_model``: ``rigid`` (the paper's model, the default) or ``coupled`` (:mod:`exo_human`: the
+human leg and the exoskeleton joined by cuffs, parameters from ``human_file``; stepped by
+:class:`exo_sim.coupled_plant.CoupledSteppedPlant`, the offline coupled trial's integration). The
+stepper steps either (:func:`exo_sim.coupled_plant.make_plant`); with ``coupled`` the node also
+publishes the human's joint states and one WrenchStamped per cuff with every state
+(:mod:`exo_sim.human_topics`), and waits for their subscribers as for its other topics.
 """
 
 from __future__ import annotations
@@ -82,6 +89,7 @@ from exo_ros_common.messages import NameMap, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 
+from .coupled_plant import check_coupled_options, coupled_plant_of, make_plant
 from .disturbances import Disturbances
 from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg, warm_up
 from .plant_params import PLANT, parse_wait
@@ -137,6 +145,15 @@ class PlantSimulator(Node):
             safe_damping=p["safe_damping"], record_window=p["record_window_steps"],
             record_timeout_s=p["record_timeout_s"], clock_period_ns=int(round(p["clock_period_s"] * 1e9)))
         self.model = ExoModel.from_subject(p["subject"], exoskeleton=p["exoskeleton"])
+        self.plant_model, self.human_step_ratio = p["plant_model"], p["human_step_ratio"]
+        self.coupled = None  # exo_human.CoupledPlant (plant_model coupled)
+        if self.plant_model == "coupled":  # refused at start: what the coupled plant does not model
+            from exo_gait_player.stream import played_reference
+
+            check_coupled_options(self.pelvis, self.actuator, p["engine"])
+            # the human's own effort follows the gait of the player's reference (the same file / speed)
+            self.coupled = coupled_plant_of(self.model, p["human_file"],
+                                            played_reference(p["reference_file"], p["speed_m_s"]).evaluate)
         self.subject_param = p["subject"]
         self.age_guard = bool(p["command_age_guard"]) and self.mode is Mode.REALTIME
         self.law: str | None = None         # the controller's, from its law event
@@ -151,7 +168,7 @@ class PlantSimulator(Node):
             self._ages = {law: self._age_pool.submit(self._safe_age, law, None) for law in LAW_NAMES}
             self._age_pool.shutdown(wait=False)
         self.engine = p["engine"]
-        if self.engine == "compiled":
+        if self.engine == "compiled" and self.coupled is None:
             try:  # before the node's topics exist: a first compile is not a start-up stall
                 warm_up()
             except Exception as exc:  # noqa: BLE001 - numba or its cache unusable here: the reference path
@@ -176,6 +193,11 @@ class PlantSimulator(Node):
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, STATE, STREAM_QOS)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
+        self.human_topics = None
+        if self.coupled is not None:
+            from .human_topics import HumanTopics
+
+            self.human_topics = HumanTopics(self, STREAM_QOS)
         self.create_subscription(JointState, DESIRED, self.on_desired, DESIRED_QOS, raw=True)
         self.create_subscription(String, EVENTS, self.on_event, EVENTS_QOS)
         self.controller_name = p["controller_name"]
@@ -190,10 +212,13 @@ class PlantSimulator(Node):
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.wall)
         self.pacer = None
-        self.get_logger().info(f"plant {self.model.subject.name}, {self.mode.value}, {self.rate:g} Hz")
+        self.get_logger().info(f"plant {self.model.subject.name} ({self.plant_model}), {self.mode.value}, "
+                               f"{self.rate:g} Hz")
 
     # ------------------------------------------------------------------ the stepper's sink
     def state(self, stamp, names, position, velocity, effort, safe: bool) -> None:
+        if self.human_topics is not None:  # the coupled plant's outputs of this instant, first
+            self.human_topics.publish(stamp, self.plant)
         # serialized here (exo_ros_common.wire): a tenth of rclpy's message building + serialising
         self.state_pub.publish(self.encoder.encode(stamp, position, velocity, effort,
                                                    (Frame.SAFE_TORQUE if safe else Frame.NONE).value))
@@ -335,8 +360,10 @@ class PlantSimulator(Node):
 
             desired = self.pelvis_reference or played_reference(self.reference_file, self.speed_m_s)
         try:
-            plant = SteppedPlant(self.model, desired, self.rate, self.max_dt, self.offsets, self.pelvis,
-                                 initial=plan.initial, actuator=self.actuator, engine=self.engine)
+            plant = make_plant(self.plant_model, model=self.model, desired=desired, rate=self.rate,
+                               max_dt=self.max_dt, offsets=self.offsets, pelvis=self.pelvis, initial=plan.initial,
+                               actuator=self.actuator, engine=self.engine, coupled=self.coupled,
+                               step_ratio=self.human_step_ratio)
         except ExoError as exc:
             self._fail(f"cannot start: {exc}")
             return False
@@ -359,6 +386,8 @@ class PlantSimulator(Node):
         needs: the graph can show a subscriber before the match, and a lost first state would stall
         the hand-shake); for the others, the graph's count."""
         own = {STATE: self.state_pub, CLOCK: self.clock_pub, EVENTS: self.event_pub}
+        if self.human_topics is not None:
+            own.update(self.human_topics.publishers())
         # the plant listens to the events topic itself (the stream's and the controller's events):
         # its own subscription is matched to its own publisher and is not one of the waited-for
         mine = {EVENTS: 1}
@@ -376,8 +405,10 @@ class PlantSimulator(Node):
         work), measured on a copy of the plant before the run (:func:`exo_sim.startup.calibrate`)."""
         from exo_gait_player.default import default_reference
 
-        probe = SteppedPlant(self.model, self.pelvis_reference or default_reference(1.2), self.rate, self.max_dt,
-                             self.offsets, self.pelvis, actuator=self.actuator, engine=self.engine)
+        probe = make_plant(self.plant_model, model=self.model, desired=self.pelvis_reference or default_reference(1.2),
+                           rate=self.rate, max_dt=self.max_dt, offsets=self.offsets, pelvis=self.pelvis,
+                           actuator=self.actuator, engine=self.engine, coupled=self.coupled,
+                           step_ratio=self.human_step_ratio)
         zero = np.zeros(6)
 
         def one_period():
@@ -406,7 +437,11 @@ class PlantSimulator(Node):
                    controller=self.law,
                    safe_torque=self.settings.safe_torque.value,
                    torque_bandwidth_hz=self.actuator.torque_bandwidth_hz if self.actuator.filtered else None,
-                   armature_kg_m2=list(self.actuator.armature_kg_m2), engine=self.plant.engine)
+                   armature_kg_m2=list(self.actuator.armature_kg_m2), engine=self.plant.engine,
+                   plant_model=self.plant_model,
+                   human=(self.coupled.params.to_dict() | {"source": self.coupled.params.source,
+                                                           "rk4_substeps": self.plant.sub}
+                          if self.coupled is not None else None))
         if extra:
             self.event("calibration", 0.0, **extra)
             if not extra["sustainable"]:

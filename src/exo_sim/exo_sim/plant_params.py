@@ -24,9 +24,32 @@ def _offsets_check(v):
     return None if ok else f"expected 6 finite offsets in clinical degrees (|x| < 90, order {list(JOINT_NAMES)}), got {v!r}"
 
 
+def _human_file_check(v):
+    """The coupled plant's parameter file: readable, and every value in its documented range
+    (:meth:`exo_human.HumanParams.load`; "" = the packaged ``config/human.yaml``)."""
+    if not isinstance(v, str):
+        return f"expected a path to a human.yaml (\"\" = config/human.yaml), got {v!r}"
+    from exo_dynamics.errors import ExoError
+    from exo_human import HumanParams
+
+    try:
+        HumanParams.load(v or None)
+    except ExoError as exc:
+        return f"expected a valid human parameter file, got {exc}"
+    return None
+
+
 PLANT = NodeParameters(
     node="plant_simulator", executable="exo-plant", package="exo_sim", module="exo_sim.entry:plant",
     params_file="plant.yaml", specs=(
+        ParamSpec("plant_model", "rigid", "rigid (the paper's model: one rigid body per segment) | coupled "
+                  "(exo_human: human leg and exoskeleton joined by visco-elastic cuffs; its parameters in "
+                  "human_file)", one_of("rigid", "coupled")),
+        ParamSpec("human_file", "", "coupled: the cuff, misalignment, passive-moment, joint-damping and "
+                  "human_effort parameters (units and ranges in the file); \"\" = config/human.yaml",
+                  _human_file_check),
+        ParamSpec("human_step_ratio", 1.0, "coupled: h x max_rate of its RK4 sub-steps (exo_human.CoupledSettings."
+                  "step_ratio; RK4 is stable to about 2.8)", number(lo=0.0, lo_open=True, hi=2.5)),
         ParamSpec("mode", "lockstep", "lockstep (simulated time, deterministic) | realtime (wall clock)",
                   one_of("lockstep", "realtime")),
         ParamSpec("subject", "M01", "the simulated subject: preset (M01 M02 P01 P02 P03) or subject YAML path"),
