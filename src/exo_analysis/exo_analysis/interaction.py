@@ -230,7 +230,10 @@ def figure_interaction(rows, trace: InteractionTrace | None, path: Path) -> Path
     a1.set_xticks(x, CUFFS, fontsize=8)
     a1.set_ylabel("cuff force RMS on the wearer (N)")
     a1.set_title("per cuff, one bar pair per cycle", fontsize=9)
-    a1.legend(fontsize=8)
+    if good:
+        a1.legend(fontsize=8)
+    else:
+        a1.text(0.5, 0.5, "every cycle diverged", transform=a1.transAxes, ha="center", color="r")
     cyc = [r.cycle for r in rows]
     a2.plot(cyc, [r.human_rmse_deg if r.human_rmse_deg is not None else np.nan for r in rows], "o-",
             label="human joints")
