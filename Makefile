@@ -20,7 +20,7 @@ GAIT   ?= ../shared/gait
 FIDELITY_RECORDINGS := $(GAIT)/rajagopal2016_subject11noload_1.26ms-overground.csv \
 	$(GAIT)/opensim_subject01_1.13ms-treadmill-g10dof.csv $(GAIT)/opensim_subject01_1.13ms-treadmill-g2392.csv
 
-.PHONY: venv demo study fidelity robustness test bench colcon-check clean
+.PHONY: venv demo study fidelity robustness human-study test bench colcon-check clean
 
 venv: $(STAMP)
 
@@ -48,6 +48,13 @@ study: $(STAMP)
 fidelity: $(STAMP)
 	$(BIN)/exo-experiment --audit --trials 100 --out out/fidelity --trajectory normative $(FIDELITY_RECORDINGS)
 	cp out/fidelity/fidelity.md docs/fidelity.md
+
+# The human-in-the-loop study of the README (issue #23 item 5): the five laws on the coupled plant
+# over cuff stiffness x misalignment x human_effort, 16 Monte Carlo trials per point; CSVs, tables
+# (docs/figures/human_study.md) and figures in docs/figures/ (exo_study.human_study).
+human-study: $(STAMP)
+	mkdir -p docs/figures
+	$(BIN)/python -m exo_study.human_study --trials 16 --out docs/figures
 
 # The robustness figures of the README (issue #12): the stability map against rate and delay,
 # the worst case over the pose space (issue #20: docs/figures/stability_workspace.*),

@@ -220,7 +220,7 @@ PYTHON_LIBS: dict[str, tuple[str, str | None]] = {
 }
 # ROS 2 packages: exec_depend only (not pip-installable). Message packages may also be needed
 # without an import (type names, share/<pkg>/msg files), so package.xml may list more of them.
-ROS_PACKAGES = frozenset({"rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs",
+ROS_PACKAGES = frozenset({"rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs", "geometry_msgs",
                           "builtin_interfaces", "rcl_interfaces", "launch", "launch_ros",
                           "ament_index_python"})
 

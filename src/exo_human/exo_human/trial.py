@@ -237,6 +237,8 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
     t = 0.0
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(k_samples):
+            if not alive.any():  # every row diverged: the rest of the record stays NaN
+                break
             for c in range(per_out):
                 q_d, qd_d, qdd_d = ref(t)
                 tau = np.where(alive[:, None], law(x[:, 6:12], x[:, 18:24], q_d, qd_d, qdd_d), 0.0)
