@@ -47,7 +47,8 @@ plant_simulator:
     wait_for_topics: ["/joint_states=1"]
     startup_timeout_s: 60.0 # s
     executor: events        # events (rclpy EventsExecutor) | single
-    engine: compiled        # a period's integration: compiled (numba; pelvis held) | numpy (the reference path)
+    engine: compiled        # a period's integration: compiled (numba; pelvis held; also the coupled plant's,
+                            # exo_human.compiled) | numpy (the reference path)
     clock_period_s: 0.01    # s, lock-step: /clock at multiples of 10 ms = 100 Hz (the player's rate)
     record_window_steps: 200  # lock-step flow control: at most this many states ahead of what the
                             # recorder acknowledged (below the publishers' 1000-message queues: a

@@ -27,8 +27,8 @@ def _params(effort=0.0, knee_mm=0.0):
     return replace(p, human_effort=effort)
 
 
-def _stepped_run(plant, law, periods, offsets):
-    sp = CoupledSteppedPlant(plant, REF, 1000.0, offsets)
+def _stepped_run(plant, law, periods, offsets, engine="numpy"):
+    sp = CoupledSteppedPlant(plant, REF, 1000.0, offsets, engine=engine)
     enc, hum, forces = [sp.qa], [sp.human_joint_state()[1]], [sp.cuff_loads().force]
     for k in range(periods):
         q_d, qd_d, qdd_d = REF.evaluate(sp.t)
@@ -40,24 +40,26 @@ def _stepped_run(plant, law, periods, offsets):
     return sp, np.array(enc), np.array(hum), np.array(forces)
 
 
-@pytest.mark.parametrize("effort,knee_mm", [(0.0, 0.0), (0.5, 10.0)])
-def test_stepped_coupled_plant_equals_offline_trial(effort, knee_mm):
+@pytest.mark.parametrize("effort,knee_mm,engine", [(0.0, 0.0, "numpy"), (0.5, 10.0, "numpy"),
+                                                  (0.5, 10.0, "compiled")])
+def test_stepped_coupled_plant_equals_offline_trial(effort, knee_mm, engine):
     """CT on the default cuffs (and with effort 0.5, 10 mm knee misalignment): the node's plant
-    stepped one period at a time gives the offline trial's encoder and human angles and cuff
-    forces at every 100 Hz sample, to 1e-12 rad / 1e-9 N (the same operations, in the same
-    order)."""
+    stepped one period at a time gives the offline (numpy) trial's encoder and human angles and
+    cuff forces at every 100 Hz sample, to 1e-12 rad / 1e-9 N (numpy: the same operations in the
+    same order; compiled, exo_human.compiled: 1e-9 rad / 1e-6 N, rounding in another order)."""
+    tol_q, tol_f = (1e-12, 1e-9) if engine == "numpy" else (1e-9, 1e-6)
     plant = CoupledPlant(MODEL.subject, _params(effort, knee_mm), reference=REF.evaluate)
     law = make_law("ct", MODEL)
     off = initial_offsets_deg(3)
     duration = 0.2
     offline = run_trials(plant, law, REF, off[None], duration=duration).result
-    sp, enc, hum, forces = _stepped_run(plant, make_law("ct", MODEL), 190, off)
+    sp, enc, hum, forces = _stepped_run(plant, make_law("ct", MODEL), 190, off, engine)
     idx = np.arange(0, 191, 10)
-    np.testing.assert_allclose(enc[idx], offline.q_exo[0], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(hum[idx], offline.q_human[0], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(forces[idx], offline.cuff_force[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(enc[idx], offline.q_exo[0], rtol=0, atol=tol_q)
+    np.testing.assert_allclose(hum[idx], offline.q_human[0], rtol=0, atol=tol_q)
+    np.testing.assert_allclose(forces[idx], offline.cuff_force[0], rtol=0, atol=tol_f)
     assert np.abs(forces).max() > 1.0  # the cuffs are loaded: the comparison is not of zeros
-    assert sp.engine == "numpy"
+    assert sp.engine == engine
     names, pos, vel, eff = sp.joint_state()
     assert names[1:7] == tuple(f"{j}" for j in names[1:7]) and len(pos) == 9
     assert sp.cuff_loads().force.shape == (len(CUFF_NAMES), 2)

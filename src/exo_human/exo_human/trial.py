@@ -29,6 +29,8 @@ from .coupled import CUFF_NAMES, CoupledPlant, ReferenceFn
 
 #: Default h x max_rate of the RK4 sub-steps (docs/human_in_the_loop.md: the accuracy/cost table).
 DEFAULT_STEP_RATIO = 1.0
+#: The integration paths (:attr:`CoupledSettings.engine`).
+ENGINES = ("numpy", "compiled")
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,10 @@ class CoupledSettings:
     divergence_error_rad, divergence_rate_rad_s : float
         A row whose exoskeleton or human error exceeds the first, or whose rates the second, or
         whose state is not finite, is frozen and marked diverged.
+    engine : {"numpy", "compiled"}
+        ``numpy`` (the reference path: :meth:`CoupledPlant.accelerations`) or ``compiled``
+        (:mod:`exo_human.compiled`: the same arithmetic in numba, whole periods of RK4 steps per
+        call; tested against numpy).
     """
 
     control_rate_hz: float = 1000.0
@@ -56,8 +62,11 @@ class CoupledSettings:
     substeps: int | None = None
     divergence_error_rad: float = math.pi
     divergence_rate_rad_s: float = 200.0
+    engine: str = "numpy"
 
     def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ParameterError(f"engine: expected one of {ENGINES}, got {self.engine!r}")
         for name in ("control_rate_hz", "output_dt", "step_ratio", "divergence_error_rad",
                      "divergence_rate_rad_s"):
             v = getattr(self, name)
@@ -233,6 +242,12 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
         acc = plant.accelerations(x, tau, t)
         return np.concatenate([x[:, 12:], acc], axis=1)
 
+    fast = None
+    if settings.engine == "compiled":
+        from .compiled import CompiledCoupled
+
+        fast = CompiledCoupled(plant)
+    forces_of = plant.cuff_forces if fast is None else fast.cuff_forces
     step = 0
     t = 0.0
     with np.errstate(over="ignore", invalid="ignore"):
@@ -242,7 +257,7 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
             for c in range(per_out):
                 q_d, qd_d, qdd_d = ref(t)
                 tau = np.where(alive[:, None], law(x[:, 6:12], x[:, 18:24], q_d, qd_d, qdd_d), 0.0)
-                forces = plant.cuff_forces(x)
+                forces = forces_of(x)
                 live = alive[:, None, None]
                 sq += np.where(live, forces ** 2, 0.0)
                 peak = np.where(live, np.maximum(peak, np.abs(forces)), peak)
@@ -255,7 +270,11 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
                     if k == k_samples - 1:
                         break
                 x_start = x
-                for _ in range(sub):
+                if fast is not None:  # the same sub steps, compiled
+                    x = fast.period(x, tau, step, h, sub, alive)
+                    step += sub
+                    t = step * h
+                for _ in range(sub if fast is None else 0):
                     k1 = f(t, x, tau)
                     k2 = f(t + 0.5 * h, x + 0.5 * h * k1, tau)
                     k3 = f(t + 0.5 * h, x + 0.5 * h * k2, tau)

@@ -21,9 +21,10 @@ What the controller measures is the exoskeleton's encoders (``joint_state``, the
 (:meth:`human_joint_state`, :meth:`cuff_loads`) that the node publishes on their own topics
 (:mod:`exo_sim.human_topics`).
 
-Limits (refused at start, one line each): the pelvis is held (the coupled trial holds it), the
-actuator is the paper's ideal one (no torque bandwidth, no armature), and the numpy path
-integrates (no compiled kernel for the coupled plant yet).
+``engine``: ``compiled`` (:mod:`exo_human.compiled`, the same arithmetic in numba, whole periods
+per call; tested against numpy) or ``numpy`` (the reference path). Limits (refused at start, one
+line each): the pelvis is held (the coupled trial holds it) and the actuator is the paper's ideal
+one (no torque bandwidth, no armature).
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ import numpy as np
 from exo_dynamics.errors import ParameterError, ShapeError
 from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES, TRUNK_UPRIGHT, clinical_rate_to_model
 
-from .simulate import SimSettings
 
 #: The plant models the node can step (``plant_model``).
 PLANT_MODELS = ("rigid", "coupled")
@@ -76,12 +76,11 @@ class CoupledSteppedPlant:
         The desired state at t = 0 (rad, rad/s, (6,) each); default ``reference.evaluate(0.0)``.
     step_ratio : float
         h x max_rate of the RK4 steps (:class:`exo_human.CoupledSettings`).
+    engine : {"numpy", "compiled"}
     """
 
-    engine = "numpy"
-
     def __init__(self, plant, reference, control_rate_hz: float = 1000.0, offsets_deg=np.zeros(6),
-                 initial=None, step_ratio: float | None = None):
+                 initial=None, step_ratio: float | None = None, engine: str = "numpy"):
         from exo_human import CoupledPlant, CoupledSettings
         from exo_human.trial import substeps_for
 
@@ -108,7 +107,15 @@ class CoupledSteppedPlant:
         self.tau = np.zeros(6)
         self.diverged = False
         self.diverged_at_s: float | None = None
-        self._sim = SimSettings("sampled", control_rate_hz)  # only its divergence thresholds
+        if engine not in ("numpy", "compiled"):
+            raise ParameterError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
+        self.engine = engine
+        self._fast = None
+        if engine == "compiled":
+            from exo_human.compiled import CompiledCoupled
+
+            self._fast = CompiledCoupled(plant)
+        self._alive = np.ones(1, dtype=bool)
 
     # the Stepper's view ------------------------------------------------------------
     @property
@@ -145,7 +152,11 @@ class CoupledSteppedPlant:
         x, h = self.x, self.h
         t = self.steps * h
         with np.errstate(over="ignore", invalid="ignore"):
-            for _ in range(self.sub):
+            if self._fast is not None:
+                x = self._fast.period(x, tau_rows, self.steps, h, self.sub, self._alive)
+                self.steps += self.sub
+                t = self.steps * h
+            for _ in range(self.sub if self._fast is None else 0):
                 k1 = self._f(t, x, tau_rows)
                 k2 = self._f(t + 0.5 * h, x + 0.5 * h * k1, tau_rows)
                 k3 = self._f(t + 0.5 * h, x + 0.5 * h * k2, tau_rows)
@@ -191,6 +202,16 @@ class CoupledSteppedPlant:
         return CuffLoads(f, moment)
 
 
+def warm_up_coupled(plant) -> None:
+    """Load (or compile) the coupled plant's compiled kernels now (before the node's topics exist)."""
+    from exo_human.compiled import CompiledCoupled
+
+    fast = CompiledCoupled(plant)
+    x = np.zeros((1, 24))
+    fast.cuff_forces(x)
+    fast.period(x, np.zeros((1, 6)), 0, 1e-3, 1, np.ones(1, dtype=bool))
+
+
 def check_coupled_options(pelvis: str, actuator, engine: str) -> None:
     """Refuse what the coupled plant does not model (one line, the parameter named)."""
     if pelvis != "held":
@@ -222,5 +243,6 @@ def make_plant(plant_model: str, *, model, desired, rate: float, max_dt: float, 
                             engine=engine)
     if plant_model == "coupled":
         check_coupled_options(pelvis, actuator, engine)
-        return CoupledSteppedPlant(coupled, desired, rate, offsets, initial=initial, step_ratio=step_ratio)
+        return CoupledSteppedPlant(coupled, desired, rate, offsets, initial=initial, step_ratio=step_ratio,
+                                   engine=engine)
     raise ParameterError(f"plant_model: expected one of {PLANT_MODELS}, got {plant_model!r}")

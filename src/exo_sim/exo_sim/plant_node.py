@@ -89,7 +89,7 @@ from exo_ros_common.messages import NameMap, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 
-from .coupled_plant import check_coupled_options, coupled_plant_of, make_plant
+from .coupled_plant import check_coupled_options, coupled_plant_of, make_plant, warm_up_coupled
 from .disturbances import Disturbances
 from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg, warm_up
 from .plant_params import PLANT, parse_wait
@@ -168,9 +168,9 @@ class PlantSimulator(Node):
             self._ages = {law: self._age_pool.submit(self._safe_age, law, None) for law in LAW_NAMES}
             self._age_pool.shutdown(wait=False)
         self.engine = p["engine"]
-        if self.engine == "compiled" and self.coupled is None:
+        if self.engine == "compiled":
             try:  # before the node's topics exist: a first compile is not a start-up stall
-                warm_up()
+                warm_up() if self.coupled is None else warm_up_coupled(self.coupled)
             except Exception as exc:  # noqa: BLE001 - numba or its cache unusable here: the reference path
                 self.get_logger().warning(f"compiled engine unavailable ({type(exc).__name__}: {exc}); "
                                           f"integrating with numpy")

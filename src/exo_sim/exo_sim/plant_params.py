@@ -104,7 +104,8 @@ PLANT = NodeParameters(
                   number(lo=0.0, lo_open=True, unit="s")),
         ParamSpec("executor", "events", "events (rclpy EventsExecutor) | single", one_of("events", "single")),
         ParamSpec("engine", "compiled", "integration of a period: compiled (numba, the offline runner's "
-                  "kernel arithmetic; pelvis held) | numpy (the reference path); the same states to rounding",
+                  "kernel arithmetic; pelvis held; the coupled plant: exo_human.compiled) | numpy (the reference "
+                  "path); the same states to rounding",
                   one_of("compiled", "numpy")),
         ParamSpec("clock_period_s", 0.01, "lock-step: publish /clock when the simulated time is a multiple "
                   "of this (0.01 = 100 Hz, the desired stream's rate; 0 = every control period), s",

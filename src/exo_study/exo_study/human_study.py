@@ -13,7 +13,7 @@ encoders, the controller's model the paper's rigid one, M01 at 1.2 m/s, one gait
   human's joint centres (``misalignment_mm`` knee and ankle [0, m]; the hip aligned);
 - ``human_effort`` :data:`EFFORTS`;
 
-full factorial, each point a Monte Carlo batch of ``--trials`` trials (the paper's protocol: the
+full factorial (the compiled engine, :mod:`exo_human.compiled`), each point a Monte Carlo batch of ``--trials`` trials (the paper's protocol: the
 exoskeleton starts at the reference plus uniform +/-5 deg per joint, the same draws for every
 point and law: :func:`exo_study.protocol.initial_offsets_deg`). Two more parts answer the
 issue's questions:
@@ -106,7 +106,7 @@ def _gains(scale: float):
     return Gains(np.asarray(g.kp) * scale ** 2, np.asarray(g.kd) * scale)
 
 
-def run_point(point: Point, trials: int, seed: int) -> list[dict]:
+def run_point(point: Point, trials: int, seed: int, engine: str = "compiled") -> list[dict]:
     """The trials of one point: one row each (module docstring)."""
     from exo_control.laws import make_law
     from exo_dynamics import ExoModel
@@ -124,7 +124,7 @@ def run_point(point: Point, trials: int, seed: int) -> list[dict]:
     offsets = initial_offsets_deg(seed, 0, trials)
     law = SampledLaw(make_law(point.law, model, _gains(point.gain_scale)), trials, 1.0 / point.rate_hz)
     t0 = time.perf_counter()
-    out = run_trials(plant, law, ref, offsets, settings=CoupledSettings(control_rate_hz=point.rate_hz))
+    out = run_trials(plant, law, ref, offsets, settings=CoupledSettings(control_rate_hz=point.rate_hz, engine=engine))
     wall = time.perf_counter() - t0
     met, res = out.metrics, out.result
     resultant = np.sqrt(met.normal_rms_n ** 2 + met.tangential_rms_n ** 2)     # (N, 6)
@@ -456,7 +456,7 @@ def _run(args) -> int:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(args.workers) as pool:
-            futures = [pool.submit(run_point, p, args.trials, args.seed) for p in pts]
+            futures = [pool.submit(run_point, p, args.trials, args.seed, args.engine) for p in pts]
             rigid_f = pool.submit(rigid_reference, args.trials, args.seed)
             for i, f in enumerate(futures):
                 rows += f.result()
@@ -464,7 +464,7 @@ def _run(args) -> int:
             rigid = rigid_f.result()
     else:
         for i, p in enumerate(pts):
-            rows += run_point(p, args.trials, args.seed)
+            rows += run_point(p, args.trials, args.seed, args.engine)
             print(f"human-study: {i + 1}/{len(pts)} points, {time.perf_counter() - t0:.0f} s", flush=True)
         rigid = rigid_reference(args.trials, args.seed)
     wall = time.perf_counter() - t0
@@ -490,6 +490,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trials", type=int, default=16, help="Monte Carlo trials per point")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes")
+    p.add_argument("--engine", choices=("compiled", "numpy"), default="compiled",
+                   help="the coupled trial's integration (exo_human.compiled, tested against numpy)")
     p.add_argument("--quick", action="store_true", help="a small subset (the pipeline's test)")
     p.add_argument("--no-figures", action="store_true")
     args = p.parse_args(argv)
