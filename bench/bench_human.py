@@ -82,26 +82,43 @@ def accuracy_table(quick: bool) -> str:
 
 
 def throughput(rows: int) -> str:
+    from exo_sim.fast import simulate_compiled
+    from exo_human import CoupledSettings
+
     law = make_law("ct", MODEL)
     offsets = initial_offsets_deg(seed=5, condition_index=0, trials=rows)
     q0, qd0, _ = REF.evaluate(0.0)
     qa0 = q0 + clinical_rate_to_model(offsets)
     qda0 = np.broadcast_to(qd0, qa0.shape)
     plant = CoupledPlant(SUBJECT, HumanParams.load())
+    # compile / load the kernels outside the timing
+    simulate_compiled(MODEL.leg_dynamics(), law, REF.evaluate, qa0[:1], qda0[:1], 0.02, SimSettings())
+    run_trials(plant, law, REF, offsets[:1], duration=0.02, settings=CoupledSettings(engine="compiled"))
     res = {}
     for rep in range(2):  # interleaved, best of two
-        t0 = time.perf_counter()
-        simulate(MODEL.leg_dynamics(), law, REF.evaluate, qa0, qda0, REF.period, SimSettings())
-        res.setdefault("rigid", []).append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        out = run_trials(plant, law, REF, offsets)
-        res.setdefault("coupled", []).append(time.perf_counter() - t0)
+        for key, fn in (
+                ("rigid", lambda: simulate(MODEL.leg_dynamics(), law, REF.evaluate, qa0, qda0, REF.period, SimSettings())),
+                ("rigid_compiled", lambda: simulate_compiled(MODEL.leg_dynamics(), law, REF.evaluate, qa0, qda0,
+                                                             REF.period, SimSettings())),
+                ("coupled", lambda: run_trials(plant, law, REF, offsets)),
+                ("coupled_compiled", lambda: run_trials(plant, law, REF, offsets,
+                                                        settings=CoupledSettings(engine="compiled")))):
+            t0 = time.perf_counter()
+            out = fn()
+            res.setdefault(key, []).append(time.perf_counter() - t0)
+            if key == "coupled":
+                sub = out.result.info["substeps"]
     trial_s = rows * REF.period
-    rig, cou = trial_s / min(res["rigid"]), trial_s / min(res["coupled"])
-    return (f"| plant | trial-seconds per second ({rows} CT trials of one {REF.period:.3f} s cycle, 1 kHz sampled, "
-            f"numpy path) |\n| --- | --- |\n| rigid (exo_sim.simulate, RK4 1 ms) | {rig:.2f} |\n"
-            f"| coupled (exo_human, default cuffs, {out.result.info['substeps']} RK4 sub-step(s) per ms) | {cou:.2f} |\n"
-            f"| **ratio coupled / rigid** | **{cou / rig:.2f}** (issue target >= 0.25) |")
+    v = {k: trial_s / min(t) for k, t in res.items()}
+    return (f"| plant | trial-seconds per second ({rows} CT trials of one {REF.period:.3f} s cycle, 1 kHz sampled) |\n"
+            f"| --- | --- |\n| rigid, numpy path (exo_sim.simulate, RK4 1 ms) | {v['rigid']:.2f} |\n"
+            f"| rigid, compiled path (exo_sim.fast.simulate_compiled) | {v['rigid_compiled']:.2f} |\n"
+            f"| coupled, numpy path (exo_human, default cuffs, {sub} RK4 sub-step(s) per ms) | {v['coupled']:.2f} |\n"
+            f"| coupled, compiled path (exo_human.compiled; the law still called from Python each period) | "
+            f"{v['coupled_compiled']:.2f} |\n"
+            f"| **ratio coupled / rigid, numpy paths** | **{v['coupled'] / v['rigid']:.2f}** (issue target >= 0.25) |\n"
+            f"| **ratio coupled / rigid, compiled paths** | **{v['coupled_compiled'] / v['rigid_compiled']:.2f}** |\n"
+            f"| coupled compiled / coupled numpy | {v['coupled_compiled'] / v['coupled']:.1f} |")
 
 
 def convergence(quick: bool) -> str:

@@ -42,7 +42,7 @@ def test_run_point_rows_and_pd_divergence():
 
 
 def _row(law, scale, trial, rmse, force, diverged=False, part="gains", rate=1000.0, f=1.0):
-    return {"part": part, "law": law, "stiffness_factor": f, "normal_stiffness_kn_m": 4.5 * f,
+    return {"part": part, "law": law, "stiffness_factor": f, "normal_stiffness_kn_m": 4.5 * f, "passive": True,
             "misalignment_mm": 0.0, "effort": 0.0, "gain_scale": scale, "rate_hz": rate, "trial": trial,
             "diverged": diverged, "force_rms_n": None if diverged else force, "normal_peak_max_n": None if diverged else force,
             "human_rmse_deg": None if diverged else rmse, "exo_rmse_deg": None if diverged else rmse,

@@ -24,6 +24,7 @@ issue's questions:
   says which law loads the wearer least at equal tracking;
 - **CT's advantage**: PD at 1 kHz diverges on compliant cuffs (docs/human_in_the_loop.md), so
   the improvement of CT over PD is taken at 2 kHz (where PD is stable) over the stiffness sweep,
+  with the wearer's passive joint moments on (the default) and off (the cuffs' effect alone),
   beside the same improvement on the rigid plant at 1 and 2 kHz (exo_study.experiment, the same
   offsets).
 
@@ -76,6 +77,7 @@ class Point:
     effort: float = 0.0
     gain_scale: float = 1.0
     rate_hz: float = 1000.0
+    passive: bool = True    # the wearer's passive joint moments (Riener & Edrich) on
 
     @property
     def normal_stiffness_kn_m(self) -> float:
@@ -119,7 +121,8 @@ def run_point(point: Point, trials: int, seed: int, engine: str = "compiled") ->
     ref = default_reference(SPEED_M_S)
     m = point.misalignment_mm
     params = replace(HumanParams.load().with_cuffs_scaled(point.stiffness_factor)
-                     .with_misalignment_mm(knee=(0.0, m), ankle=(0.0, m)), human_effort=point.effort)
+                     .with_misalignment_mm(knee=(0.0, m), ankle=(0.0, m)), human_effort=point.effort,
+                     passive_scale=1.0 if point.passive else 0.0)
     plant = CoupledPlant(model.subject, params, reference=ref.evaluate)
     offsets = initial_offsets_deg(seed, 0, trials)
     law = SampledLaw(make_law(point.law, model, _gains(point.gain_scale)), trials, 1.0 / point.rate_hz)
@@ -167,14 +170,15 @@ def points(quick: bool = False) -> list[Point]:
     laws = ("pd", "ct") if quick else LAWS
     out = [Point("factorial", law, f, m, e) for law in laws for f in sf for m in mis for e in eff]
     out += [Point("gains", law, gain_scale=s) for law in laws for s in gs if s != 1.0]
-    out += [Point("ct_advantage", law, f, rate_hz=2000.0) for law in ("pd", "ct") for f in sf]
+    out += [Point("ct_advantage", law, f, rate_hz=2000.0, passive=pas) for law in ("pd", "ct") for f in sf
+            for pas in (True, False)]
     return out
 
 
 # ---------------------------------------------------------------------------- summaries
 KEYS = ("force_rms_n", "normal_peak_max_n", "human_rmse_deg", "exo_rmse_deg", "torque_rms_nm")
 GROUP = ("part", "law", "stiffness_factor", "normal_stiffness_kn_m", "misalignment_mm", "effort", "gain_scale",
-         "rate_hz")
+         "rate_hz", "passive")
 
 
 def summarize(rows: list[dict]) -> list[dict]:
@@ -255,19 +259,23 @@ def ct_advantage(rows: list[dict], rigid: list[dict]) -> list[dict]:
         ct = {r["trial"]: (None if r["diverged"] else r["exo_rmse_deg"]) for r in rigid
               if r["law"] == "ct" and r["rate_hz"] == rate}
         a, b, imp = paired(pd, ct)
-        out.append({"plant": "rigid", "rate_hz": rate, "normal_stiffness_kn_m": None, "pd_exo_rmse_deg": a,
+        out.append({"plant": "rigid", "rate_hz": rate, "passive": None, "normal_stiffness_kn_m": None,
+                    "pd_exo_rmse_deg": a,
                     "ct_exo_rmse_deg": b, "ct_improvement_percent": imp,
                     "pd_diverged": sum(v is None for v in pd.values())})
-    for part, rate in (("factorial", 1000.0), ("ct_advantage", 2000.0)):
+    for part, rate, passive in (("factorial", 1000.0, True), ("ct_advantage", 2000.0, True),
+                                ("ct_advantage", 2000.0, False)):
         for f in STIFFNESS_FACTORS:
             sel = [r for r in rows if r["part"] == part and r["rate_hz"] == rate and r["stiffness_factor"] == f
-                   and r["misalignment_mm"] == 0.0 and r["effort"] == 0.0 and r["gain_scale"] == 1.0]
+                   and r["misalignment_mm"] == 0.0 and r["effort"] == 0.0 and r["gain_scale"] == 1.0
+                   and r.get("passive", True) == passive]
             if not sel:
                 continue
             pd = {r["trial"]: r["exo_rmse_deg"] for r in sel if r["law"] == "pd"}
             ct = {r["trial"]: r["exo_rmse_deg"] for r in sel if r["law"] == "ct"}
             a, b, imp = paired(pd, ct)
-            out.append({"plant": "coupled", "rate_hz": rate, "normal_stiffness_kn_m": DEFAULT_NORMAL_KN_M * f,
+            out.append({"plant": "coupled", "rate_hz": rate, "passive": passive,
+                        "normal_stiffness_kn_m": DEFAULT_NORMAL_KN_M * f,
                         "pd_exo_rmse_deg": a,
                         "ct_exo_rmse_deg": float(np.mean([v for v in ct.values() if v is not None]))
                         if any(v is not None for v in ct.values()) else None,
@@ -386,10 +394,12 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
     plt.close(fig)
     # 4. CT's advantage over PD
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    cp = [a for a in adv if a["plant"] == "coupled" and a["rate_hz"] == 2000.0 and a["ct_improvement_percent"] is not None]
-    if cp:
-        ax.plot([a["normal_stiffness_kn_m"] for a in cp], [a["ct_improvement_percent"] for a in cp], "o-",
-                color="C2", label="coupled plant, 2 kHz")
+    for passive, style in ((True, "o-"), (False, "s--")):
+        cp = [a for a in adv if a["plant"] == "coupled" and a["rate_hz"] == 2000.0 and a["passive"] == passive
+              and a["ct_improvement_percent"] is not None]
+        if cp:
+            ax.plot([a["normal_stiffness_kn_m"] for a in cp], [a["ct_improvement_percent"] for a in cp], style,
+                    color="C2", label=f"coupled plant, 2 kHz, passive joint moments {'on' if passive else 'off'}")
     for a in adv:
         if a["plant"] == "rigid" and a["ct_improvement_percent"] is not None:
             ax.axhline(a["ct_improvement_percent"], ls="--" if a["rate_hz"] == 1000.0 else ":", color="k",
@@ -436,11 +446,12 @@ def markdown(summary: list[dict], eq: list[dict], adv: list[dict], trials: int, 
             "-" if r[f"{l}_force_rms_n"] is None else f"{r[f'{l}_force_rms_n']:.2f}" for l in LAWS)
             + f" | {NAMES.get(r['least_load'], '-')} |")
     lines += ["", "## CT's advantage over PD (encoder RMSE, paired per trial)", "",
-              "| plant | rate (Hz) | cuff normal stiffness (kN/m) | PD RMSE (deg) | CT RMSE (deg) | CT improvement (%) "
-              "| PD diverged |", "|---|---|---|---|---|---|---|"]
+              "| plant | rate (Hz) | passive moments | cuff normal stiffness (kN/m) | PD RMSE (deg) | CT RMSE (deg) "
+              "| CT improvement (%) | PD diverged |", "|---|---|---|---|---|---|---|---|"]
     for a in adv:
         k = "-" if a["normal_stiffness_kn_m"] is None else f"{a['normal_stiffness_kn_m']:g}"
-        lines.append(f"| {a['plant']} | {a['rate_hz']:g} | {k} | {_fmt(a['pd_exo_rmse_deg'])} | "
+        pm = "-" if a["passive"] is None else ("on" if a["passive"] else "off")
+        lines.append(f"| {a['plant']} | {a['rate_hz']:g} | {pm} | {k} | {_fmt(a['pd_exo_rmse_deg'])} | "
                      f"{_fmt(a['ct_exo_rmse_deg'])} | {_fmt(a['ct_improvement_percent'], '.1f')} | "
                      f"{a['pd_diverged']} |")
     return "\n".join(lines) + "\n"
