@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>exo_dynamics</exec_depend>
+  <exec_depend>exo_human</exec_depend>
   <exec_depend>exo_control</exec_depend>
   <exec_depend>exo_gait_player</exec_depend>
   <exec_depend>exo_sim</exec_depend>

@@ -12,7 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    install_requires=["setuptools", "exo_dynamics", "exo_control", "exo_gait_player", "exo_sim", "numpy", "numba", "matplotlib", "pyarrow", "dask", "distributed"],
+    install_requires=["setuptools", "exo_dynamics", "exo_human", "exo_control", "exo_gait_player", "exo_sim", "numpy", "numba", "matplotlib", "pyarrow", "dask", "distributed"],
     zip_safe=False,
     maintainer="exo-stack maintainers",
     maintainer_email="maintainers@exo-stack.invalid",
