@@ -50,11 +50,11 @@ fidelity: $(STAMP)
 	cp out/fidelity/fidelity.md docs/fidelity.md
 
 # The human-in-the-loop study of the README (issue #23 item 5): the five laws on the coupled plant
-# over cuff stiffness x misalignment x human_effort, 16 Monte Carlo trials per point; CSVs, tables
+# over cuff stiffness x misalignment x human_effort at 1 and 2 kHz, 12 Monte Carlo trials per point; CSVs, tables
 # (docs/figures/human_study.md) and figures in docs/figures/ (exo_study.human_study).
 human-study: $(STAMP)
 	mkdir -p docs/figures
-	$(BIN)/python -m exo_study.human_study --trials 16 --out docs/figures
+	$(BIN)/python -m exo_study.human_study --trials 12 --out docs/figures
 
 # The robustness figures of the README (issue #12): the stability map against rate and delay,
 # the worst case over the pose space (issue #20: docs/figures/stability_workspace.*),

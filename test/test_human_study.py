@@ -52,9 +52,10 @@ def _row(law, scale, trial, rmse, force, diverged=False, part="gains", rate=1000
 def test_summaries_give_known_answers():
     rows = []
     for t in range(4):  # law a: force 10 at rmse 1, 20 at rmse 3; law b: 5 at 1, 7 at 3 (b loads less)
-        rows += [_row("a", 1.0, t, 1.0, 10.0, part="factorial"), _row("a", 2.0, t, 3.0, 20.0),
-                 _row("b", 1.0, t, 1.0, 5.0, part="factorial"), _row("b", 2.0, t, 3.0, 7.0),
-                 _row("c", 1.0, t, 0.0, 0.0, diverged=True, part="factorial")]
+        rows += [_row("a", 1.0, t, 1.0, 10.0, part="factorial", rate=2000.0), _row("a", 2.0, t, 3.0, 20.0, rate=2000.0),
+                 _row("b", 1.0, t, 1.0, 5.0, part="factorial", rate=2000.0), _row("b", 2.0, t, 3.0, 7.0, rate=2000.0),
+                 _row("c", 1.0, t, 0.0, 0.0, diverged=True, part="factorial", rate=2000.0),
+                 _row("b", 2.0, t, 2.0, 1.0, rate=1000.0)]  # another rate: not part of the comparison
     s = summarize(rows)
     c = next(x for x in s if x["law"] == "c")
     assert c["diverged"] == 4 and c["force_rms_n_mean"] is None  # divergence, never a number
@@ -66,8 +67,8 @@ def test_summaries_give_known_answers():
     rigid += [{"law": "ct", "rate_hz": 1000.0, "trial": t, "diverged": False, "exo_rmse_deg": 0.5} for t in range(2)]
     coupled = [_row("pd", 1.0, t, 0.0, 0.0, diverged=True, part="factorial") for t in range(2)]
     coupled += [_row("ct", 1.0, t, 4.0, 1.0, part="factorial") for t in range(2)]
-    coupled += [_row("pd", 1.0, t, 2.0, 1.0, part="ct_advantage", rate=2000.0) for t in range(2)]
-    coupled += [_row("ct", 1.0, t, 4.0, 1.0, part="ct_advantage", rate=2000.0) for t in range(2)]
+    coupled += [_row("pd", 1.0, t, 2.0, 1.0, part="factorial", rate=2000.0) for t in range(2)]
+    coupled += [_row("ct", 1.0, t, 4.0, 1.0, part="factorial", rate=2000.0) for t in range(2)]
     adv = {(a["plant"], a["rate_hz"]): a for a in ct_advantage(coupled, rigid)}
     assert adv[("rigid", 1000.0)]["ct_improvement_percent"] == pytest.approx(75.0)
     assert adv[("coupled", 1000.0)]["ct_improvement_percent"] is None and adv[("coupled", 1000.0)]["pd_diverged"] == 2

@@ -2,13 +2,16 @@
 
 ``python -m exo_study.human_study --out docs/figures`` (``make human-study``) runs every law of
 :data:`LAWS` (the paper's PD, PD+G, CT and the adaptive and sliding-mode laws of issue #22) in
-the offline coupled trial (:func:`exo_human.run_trials`: 1 kHz sampled law on the exoskeleton's
-encoders, the controller's model the paper's rigid one, M01 at 1.2 m/s, one gait cycle) over
+the offline coupled trial (:func:`exo_human.run_trials`: the sampled law on the exoskeleton's
+encoders, the controller's model the paper's rigid one, M01 at 1.2 m/s, one gait cycle) at the
+paper's 1 kHz and at 2 kHz (:data:`RATES_HZ`: at 1 kHz only CT is stable on the cuffs, PD, PD+G,
+the adaptive and the sliding-mode law diverge within tens of ms; at 2 kHz every law is stable, and
+the laws are compared there) over
 
 - cuff stiffness: every cuff's normal and tangential stiffness x :data:`STIFFNESS_FACTORS` of the
   defaults (4.5 / 2.1 kN/m, ``config/human.yaml``), damping x sqrt(factor) (the same damping
   ratio), 0.25 (1.1 / 0.5 kN/m, the documented range's soft end) to 10 (45 / 21 kN/m, near its
-  stiff end);
+  stiff end; three points, sized to the 2-core machine);
 - misalignment :data:`MISALIGNMENT_MM`: the knee and the ankle axes that far anterior of the
   human's joint centres (``misalignment_mm`` knee and ankle [0, m]; the hip aligned);
 - ``human_effort`` :data:`EFFORTS`;
@@ -18,13 +21,14 @@ exoskeleton starts at the reference plus uniform +/-5 deg per joint, the same dr
 point and law: :func:`exo_study.protocol.initial_offsets_deg`). Two more parts answer the
 issue's questions:
 
-- **equal tracking**: at the baseline point (default cuffs, aligned, passive wearer) each law's
+- **equal tracking**: at 2 kHz at the baseline point (default cuffs, aligned, passive wearer) each law's
   gains are scaled (bandwidth x s: Kp x s^2, Kd x s, s in :data:`GAIN_SCALES`); the curve of
   interaction force against the human's tracking error per law, interpolated at common errors,
   says which law loads the wearer least at equal tracking;
 - **CT's advantage**: PD at 1 kHz diverges on compliant cuffs (docs/human_in_the_loop.md), so
   the improvement of CT over PD is taken at 2 kHz (where PD is stable) over the stiffness sweep,
-  with the wearer's passive joint moments on (the default) and off (the cuffs' effect alone),
+  for the default wearer and for the rigid limit's wearer (no passive moments, no joint damping:
+  the cuffs' effect alone),
   beside the same improvement on the rigid plant at 1 and 2 kHz (exo_study.experiment, the same
   offsets).
 
@@ -56,13 +60,17 @@ import numpy as np
 #: The laws compared.
 LAWS = ("pd", "pd_g", "ct", "adaptive", "sliding_mode")
 #: Cuff stiffness and damping x these (damping x sqrt): soft end of the range to near its stiff end.
-STIFFNESS_FACTORS = (0.25, 1.0, 3.0, 10.0)
+STIFFNESS_FACTORS = (0.25, 1.0, 10.0)
 #: Knee and ankle axes this far anterior of the joint centres, mm.
 MISALIGNMENT_MM = (0.0, 10.0, 20.0)
 EFFORTS = (0.0, 0.5, 1.0)
 #: Bandwidth scales of the gains at the baseline point (Kp x s^2, Kd x s).
 GAIN_SCALES = (0.5, 0.7, 1.0, 1.4, 2.0)
 SUBJECT, SPEED_M_S = "M01", 1.2
+#: The loop rates of the factorial: the paper's 1 kHz (only CT is stable on the cuffs there) and
+#: 2 kHz (every law stable: where the laws are compared).
+RATES_HZ = (1000.0, 2000.0)
+COMPARE_HZ = 2000.0
 DEFAULT_NORMAL_KN_M = 4.5
 
 
@@ -77,7 +85,7 @@ class Point:
     effort: float = 0.0
     gain_scale: float = 1.0
     rate_hz: float = 1000.0
-    passive: bool = True    # the wearer's passive joint moments (Riener & Edrich) on
+    passive: bool = True    # the wearer's passive joint moments and joint damping on (off: the rigid limit's human)
 
     @property
     def normal_stiffness_kn_m(self) -> float:
@@ -121,8 +129,9 @@ def run_point(point: Point, trials: int, seed: int, engine: str = "compiled") ->
     ref = default_reference(SPEED_M_S)
     m = point.misalignment_mm
     params = replace(HumanParams.load().with_cuffs_scaled(point.stiffness_factor)
-                     .with_misalignment_mm(knee=(0.0, m), ankle=(0.0, m)), human_effort=point.effort,
-                     passive_scale=1.0 if point.passive else 0.0)
+                     .with_misalignment_mm(knee=(0.0, m), ankle=(0.0, m)), human_effort=point.effort)
+    if not point.passive:  # the human of the rigid limit: no passive moments, no joint damping
+        params = replace(params, passive_scale=0.0, joint_damping=np.zeros(3))
     plant = CoupledPlant(model.subject, params, reference=ref.evaluate)
     offsets = initial_offsets_deg(seed, 0, trials)
     law = SampledLaw(make_law(point.law, model, _gains(point.gain_scale)), trials, 1.0 / point.rate_hz)
@@ -168,10 +177,10 @@ def points(quick: bool = False) -> list[Point]:
     sf, mis, eff, gs = ((0.5, 3.0), (0.0, 20.0), (0.0, 1.0), (0.7, 1.0)) if quick else (
         STIFFNESS_FACTORS, MISALIGNMENT_MM, EFFORTS, GAIN_SCALES)
     laws = ("pd", "ct") if quick else LAWS
-    out = [Point("factorial", law, f, m, e) for law in laws for f in sf for m in mis for e in eff]
-    out += [Point("gains", law, gain_scale=s) for law in laws for s in gs if s != 1.0]
-    out += [Point("ct_advantage", law, f, rate_hz=2000.0, passive=pas) for law in ("pd", "ct") for f in sf
-            for pas in (True, False)]
+    out = [Point("factorial", law, f, m, e, rate_hz=r) for r in RATES_HZ for law in laws for f in sf
+           for m in mis for e in eff]
+    out += [Point("gains", law, gain_scale=s, rate_hz=COMPARE_HZ) for law in laws for s in gs if s != 1.0]
+    out += [Point("ct_advantage", law, f, rate_hz=COMPARE_HZ, passive=False) for law in ("pd", "ct") for f in sf]
     return out
 
 
@@ -214,7 +223,7 @@ def equal_tracking(summary: list[dict], laws=LAWS, n_targets: int = 5) -> list[d
     spread over the errors every non-diverged curve with two points or more covers (if any)."""
     curves = {}
     for law in laws:
-        pts = [s for s in summary if s["law"] == law and s["diverged"] == 0 and (
+        pts = [s for s in summary if s["law"] == law and s["diverged"] == 0 and s["rate_hz"] == COMPARE_HZ and (
             s["part"] == "gains" or (s["part"] == "factorial" and s["stiffness_factor"] == 1.0
                                      and s["misalignment_mm"] == 0.0 and s["effort"] == 0.0))]
         pts = sorted(((s["human_rmse_deg_mean"], s["force_rms_n_mean"], s["gain_scale"]) for s in pts))
@@ -263,8 +272,8 @@ def ct_advantage(rows: list[dict], rigid: list[dict]) -> list[dict]:
                     "pd_exo_rmse_deg": a,
                     "ct_exo_rmse_deg": b, "ct_improvement_percent": imp,
                     "pd_diverged": sum(v is None for v in pd.values())})
-    for part, rate, passive in (("factorial", 1000.0, True), ("ct_advantage", 2000.0, True),
-                                ("ct_advantage", 2000.0, False)):
+    for part, rate, passive in (("factorial", 1000.0, True), ("factorial", COMPARE_HZ, True),
+                                ("ct_advantage", COMPARE_HZ, False)):
         for f in STIFFNESS_FACTORS:
             sel = [r for r in rows if r["part"] == part and r["rate_hz"] == rate and r["stiffness_factor"] == f
                    and r["misalignment_mm"] == 0.0 and r["effort"] == 0.0 and r["gain_scale"] == 1.0
@@ -310,7 +319,7 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
     import matplotlib.pyplot as plt
 
     files = []
-    fact = [s for s in summary if s["part"] == "factorial"]
+    fact = [s for s in summary if s["part"] == "factorial" and s["rate_hz"] == COMPARE_HZ]
     # 1. interaction force against tracking error, every factorial point, band = 5-95 %
     fig, axes = plt.subplots(1, 2, figsize=(13, 5))
     for ax, err in zip(axes, ("human_rmse_deg", "exo_rmse_deg")):
@@ -331,7 +340,8 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
         ax.set_ylabel("interaction force: mean cuff RMS resultant (N)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Coupled plant, 1 kHz: every (stiffness, misalignment, effort) point; bars: Monte Carlo 5-95 %",
+    fig.suptitle("Coupled plant, 2 kHz (every law stable): every (stiffness, misalignment, effort) point; "
+                 "bars: Monte Carlo 5-95 %",
                  fontsize=10)
     fig.tight_layout()
     files.append(out / "human_study_force_vs_error.png")
@@ -362,8 +372,17 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
             ax.set_xlabel(label)
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, title="(PD, PD+G: diverged where absent)", title_fontsize=7)
-    fig.suptitle("One factor at a time (others at default cuffs, aligned, passive wearer); band: Monte Carlo 5-95 %",
+    ct1k = [s for s in summary if s["part"] == "factorial" and s["rate_hz"] == 1000.0 and s["law"] == "ct"]
+    for col, (xkey, fixed, label) in enumerate(sweeps):
+        for row, ykey in ((0, "force_rms_n"), (1, "human_rmse_deg")):
+            pts = sorted((s for s in ct1k if all(s[k] == v for k, v in fixed.items())), key=lambda s: s[xkey])
+            pts = [s for s in pts if s[f"{ykey}_mean"] is not None]
+            if pts:
+                axes[row, col].plot([s[xkey] for s in pts], [s[f"{ykey}_mean"] for s in pts], "x:", color="C2",
+                                    label="CT at 1 kHz (the others diverge there)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("One factor at a time at 2 kHz (others at default cuffs, aligned, passive wearer); band: Monte "
+                 "Carlo 5-95 %",
                  fontsize=10)
     fig.tight_layout()
     files.append(out / "human_study_sweeps.png")
@@ -372,7 +391,7 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
     # 3. equal tracking: force vs human RMSE over the gain scales, baseline point
     fig, ax = plt.subplots(figsize=(7, 5))
     for law in LAWS:
-        pts = sorted((s for s in summary if s["law"] == law and s["diverged"] == 0 and (
+        pts = sorted((s for s in summary if s["law"] == law and s["diverged"] == 0 and s["rate_hz"] == COMPARE_HZ and (
             s["part"] == "gains" or (s["part"] == "factorial" and s["stiffness_factor"] == 1.0
                                      and s["misalignment_mm"] == 0.0 and s["effort"] == 0.0))),
                      key=lambda s: s["gain_scale"])
@@ -385,7 +404,7 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
             ax.plot([], [], "o", color=COLOURS[law], label=f"{NAMES[law]}: diverged at every gain scale")
     ax.set_xlabel("human joint RMSE (deg)")
     ax.set_ylabel("interaction force (N)")
-    ax.set_title("Equal tracking: gains scaled (bandwidth x s), default cuffs, aligned, passive", fontsize=9)
+    ax.set_title("Equal tracking at 2 kHz: gains scaled (bandwidth x s), default cuffs, aligned, passive", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -395,11 +414,11 @@ def figures(summary: list[dict], eq: list[dict], adv: list[dict], out: Path) -> 
     # 4. CT's advantage over PD
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for passive, style in ((True, "o-"), (False, "s--")):
-        cp = [a for a in adv if a["plant"] == "coupled" and a["rate_hz"] == 2000.0 and a["passive"] == passive
+        cp = [a for a in adv if a["plant"] == "coupled" and a["rate_hz"] == COMPARE_HZ and a["passive"] == passive
               and a["ct_improvement_percent"] is not None]
         if cp:
             ax.plot([a["normal_stiffness_kn_m"] for a in cp], [a["ct_improvement_percent"] for a in cp], style,
-                    color="C2", label=f"coupled plant, 2 kHz, passive joint moments {'on' if passive else 'off'}")
+                    color="C2", label=f"coupled plant, 2 kHz, {'the default wearer' if passive else 'no passive moments, no joint damping'}")
     for a in adv:
         if a["plant"] == "rigid" and a["ct_improvement_percent"] is not None:
             ax.axhline(a["ct_improvement_percent"], ls="--" if a["rate_hz"] == 1000.0 else ":", color="k",
@@ -421,14 +440,15 @@ def markdown(summary: list[dict], eq: list[dict], adv: list[dict], trials: int, 
     """The tables the README section quotes (every number from the CSVs)."""
     lines = [f"# Human-in-the-loop study (generated by `make human-study`; {trials} trials per point, "
              f"{wall_s / 60:.1f} min)", ""]
-    lines += ["## Baseline and extremes (1 kHz): interaction force (N) / human RMSE (deg) / encoder RMSE (deg), "
+    lines += ["## Baseline and extremes: interaction force (N) / human RMSE (deg) / encoder RMSE (deg), "
               "mean [5-95 %]", "",
-              "| law | stiffness (kN/m) | misalignment (mm) | effort | diverged | force (N) | human RMSE (deg) | "
-              "encoder RMSE (deg) |", "|---|---|---|---|---|---|---|---|"]
-    for law in LAWS:
-        for f, m, e in ((1.0, 0.0, 0.0), (0.25, 0.0, 0.0), (10.0, 0.0, 0.0), (1.0, 20.0, 0.0), (1.0, 0.0, 1.0),
-                        (0.25, 20.0, 0.0), (10.0, 20.0, 1.0)):
-            s = _at(summary, "factorial", law, stiffness_factor=f, misalignment_mm=m, effort=e)
+              "| rate (Hz) | law | stiffness (kN/m) | misalignment (mm) | effort | diverged | force (N) | human RMSE (deg) | "
+              "encoder RMSE (deg) |", "|---|---|---|---|---|---|---|---|---|"]
+    for rate, law, f, m, e in [(r, l, *p) for r in RATES_HZ for l in LAWS for p in (
+            (1.0, 0.0, 0.0), (0.25, 0.0, 0.0), (10.0, 0.0, 0.0), (1.0, 20.0, 0.0), (1.0, 0.0, 1.0), (0.25, 20.0, 0.0),
+            (10.0, 20.0, 1.0))]:
+        if True:
+            s = _at(summary, "factorial", law, stiffness_factor=f, misalignment_mm=m, effort=e, rate_hz=rate)
             if s is None:
                 continue
             if s["force_rms_n_mean"] is None:
@@ -436,9 +456,9 @@ def markdown(summary: list[dict], eq: list[dict], adv: list[dict], trials: int, 
             else:
                 vals = " | ".join(f"{s[k + '_mean']:.2f} [{s[k + '_p5']:.2f}-{s[k + '_p95']:.2f}]"
                                   for k in ("force_rms_n", "human_rmse_deg", "exo_rmse_deg"))
-            lines.append(f"| {NAMES[law]} | {s['normal_stiffness_kn_m']:g} | {m:g} | {e:g} | "
+            lines.append(f"| {rate:g} | {NAMES[law]} | {s['normal_stiffness_kn_m']:g} | {m:g} | {e:g} | "
                          f"{s['diverged']}/{s['trials']} | {vals} |")
-    lines += ["", "## Equal tracking (baseline point, gains scaled): interaction force (N) at a human RMSE", "",
+    lines += ["", "## Equal tracking (2 kHz, baseline point, gains scaled): interaction force (N) at a human RMSE", "",
               "| human RMSE (deg) | " + " | ".join(NAMES[l] for l in LAWS) + " | least load |",
               "|---|" + "---|" * (len(LAWS) + 1)]
     for r in eq:
@@ -450,7 +470,7 @@ def markdown(summary: list[dict], eq: list[dict], adv: list[dict], trials: int, 
               "| CT improvement (%) | PD diverged |", "|---|---|---|---|---|---|---|---|"]
     for a in adv:
         k = "-" if a["normal_stiffness_kn_m"] is None else f"{a['normal_stiffness_kn_m']:g}"
-        pm = "-" if a["passive"] is None else ("on" if a["passive"] else "off")
+        pm = "-" if a["passive"] is None else ("on" if a["passive"] else "off (and no joint damping)")
         lines.append(f"| {a['plant']} | {a['rate_hz']:g} | {pm} | {k} | {_fmt(a['pd_exo_rmse_deg'])} | "
                      f"{_fmt(a['ct_exo_rmse_deg'])} | {_fmt(a['ct_improvement_percent'], '.1f')} | "
                      f"{a['pd_diverged']} |")
@@ -498,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p = OneLineParser(prog="human-study", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="docs/figures", help="folder of the CSVs, the tables and the figures")
-    p.add_argument("--trials", type=int, default=16, help="Monte Carlo trials per point")
+    p.add_argument("--trials", type=int, default=12, help="Monte Carlo trials per point")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes")
     p.add_argument("--engine", choices=("compiled", "numpy"), default="compiled",
