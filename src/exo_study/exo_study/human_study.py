@@ -16,7 +16,9 @@ the laws are compared there) over
   human's joint centres (``misalignment_mm`` knee and ankle [0, m]; the hip aligned);
 - ``human_effort`` :data:`EFFORTS`;
 
-full factorial (the compiled engine, :mod:`exo_human.compiled`), each point a Monte Carlo batch of ``--trials`` trials (the paper's protocol: the
+at 1 kHz the full factorial, at 2 kHz one factor at a time around the baseline (default cuffs,
+aligned, passive wearer; the 2-core machine's budget), with the compiled engine
+(:mod:`exo_human.compiled`), each point a Monte Carlo batch of ``--trials`` trials (the paper's protocol: the
 exoskeleton starts at the reference plus uniform +/-5 deg per joint, the same draws for every
 point and law: :func:`exo_study.protocol.initial_offsets_deg`). Two more parts answer the
 issue's questions:
@@ -177,8 +179,10 @@ def points(quick: bool = False) -> list[Point]:
     sf, mis, eff, gs = ((0.5, 3.0), (0.0, 20.0), (0.0, 1.0), (0.7, 1.0)) if quick else (
         STIFFNESS_FACTORS, MISALIGNMENT_MM, EFFORTS, GAIN_SCALES)
     laws = ("pd", "ct") if quick else LAWS
-    out = [Point("factorial", law, f, m, e, rate_hz=r) for r in RATES_HZ for law in laws for f in sf
-           for m in mis for e in eff]
+    # 1 kHz: the full factorial; 2 kHz: one factor at a time around the baseline (the machine's budget)
+    out = [Point("factorial", law, f, m, e, rate_hz=RATES_HZ[0]) for law in laws for f in sf for m in mis for e in eff]
+    one_at_a_time = sorted({(f, 0.0, 0.0) for f in sf} | {(1.0, m, 0.0) for m in mis} | {(1.0, 0.0, e) for e in eff})
+    out += [Point("factorial", law, f, m, e, rate_hz=COMPARE_HZ) for law in laws for f, m, e in one_at_a_time]
     out += [Point("gains", law, gain_scale=s, rate_hz=COMPARE_HZ) for law in laws for s in gs if s != 1.0]
     out += [Point("ct_advantage", law, f, rate_hz=COMPARE_HZ, passive=False) for law in ("pd", "ct") for f in sf]
     return out
