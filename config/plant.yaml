@@ -1,6 +1,13 @@
 # Parameters of the plant simulator node (exo_sim `plant_simulator`).
 plant_simulator:
   ros__parameters:
+    plant_model: rigid      # rigid (the paper's model, one rigid body per segment) | coupled (exo_human:
+                            # human leg and exoskeleton joined by visco-elastic cuffs; docs/human_in_the_loop.md)
+    human_file: ""          # coupled: the cuff, misalignment, passive-moment, joint-damping and human_effort
+                            # parameters, one file per concern: "" = config/human.yaml (units, ranges and
+                            # sources in its comments; a value outside its range refuses the start)
+    human_step_ratio: 1.0   # coupled: h x max_rate of its RK4 sub-steps, (0, 2.5] (the accuracy/cost table
+                            # of docs/human_in_the_loop.md); the pelvis must be held, the actuator ideal
     mode: lockstep          # lockstep (simulated time, deterministic) | realtime (wall clock)
     subject: M01            # the simulated subject: preset (M01 M02 P01 P02 P03) or YAML path
     exoskeleton: true       # add the exoskeleton component masses
@@ -40,7 +47,8 @@ plant_simulator:
     wait_for_topics: ["/joint_states=1"]
     startup_timeout_s: 60.0 # s
     executor: events        # events (rclpy EventsExecutor) | single
-    engine: compiled        # a period's integration: compiled (numba; pelvis held) | numpy (the reference path)
+    engine: compiled        # a period's integration: compiled (numba; pelvis held; also the coupled plant's,
+                            # exo_human.compiled) | numpy (the reference path)
     clock_period_s: 0.01    # s, lock-step: /clock at multiples of 10 ms = 100 Hz (the player's rate)
     record_window_steps: 200  # lock-step flow control: at most this many states ahead of what the
                             # recorder acknowledged (below the publishers' 1000-message queues: a
