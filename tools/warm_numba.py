@@ -1,5 +1,6 @@
 """Compile (or load from numba's disk cache) every compiled function of the loop once, before the
-test suite starts: the engine's kernel, the registered laws' dispatch and the plant's step.
+test suite starts: the engine's kernel, the registered laws' dispatch, the plant's step and the
+coupled plant's kernels.
 
 Why: the first compile after a fresh clone or an edit of a loop source takes minutes on a loaded
 2-core machine; done here, it is never charged to a test that starts node processes and waits for
@@ -43,7 +44,10 @@ def main() -> int:
         other = make_law(name, model)
         for run in (simulate, simulate_compiled):
             run(model.leg_dynamics(), other, ref.evaluate, q0[None], qd0[None], 0.02, SimSettings())
-    print(f"warm_numba: {len(LAWS)} registered laws, the engine and the plant's step ready in "
+    from exo_sim.coupled_plant import coupled_plant_of, warm_up_coupled
+
+    warm_up_coupled(coupled_plant_of(model, "", ref.evaluate))  # the coupled plant's kernels (issue #23)
+    print(f"warm_numba: {len(LAWS)} registered laws, the engine, the plant's step and the coupled plant ready in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0
 
