@@ -17,7 +17,6 @@ got ...``), 1 for bad options.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path

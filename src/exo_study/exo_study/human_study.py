@@ -48,9 +48,7 @@ law and point), ``human_study_equal_tracking.csv``, ``human_study_ct_advantage.c
 
 from __future__ import annotations
 
-import argparse
 import csv
-import math
 import os
 import sys
 import time

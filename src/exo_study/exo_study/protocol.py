@@ -20,13 +20,10 @@ import enum
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from exo_sim.conventions import (LEGACY_HELD_SENTENCE, OFFSET_RANGE_DEG, EffortConvention,  # noqa: F401
                                   initial_offsets_deg)
 
 from exo_dynamics.errors import ParameterError
-from exo_dynamics.joints import JOINT_NAMES
 # Accepted gait-cycle durations: defined, and checked, with the gait references
 from exo_gait_player.reference import PERIOD_RANGE_S  # noqa: F401 - part of this module's API
 from exo_gait_player.reference import check_period as _check_gait_period

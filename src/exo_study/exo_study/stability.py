@@ -33,7 +33,6 @@ runner's divergence detection) from seeded offsets within +/- 5 deg of the refer
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -44,8 +43,7 @@ from exo_control.laws import DISPLAY_NAMES, PAPER_LAWS, make_law
 from exo_dynamics import ExoModel
 from exo_dynamics.boundary import error_boundary
 from exo_dynamics.ranges import OneLineParser, shared
-from exo_dynamics.errors import ParameterError
-from exo_dynamics.joints import ACTIVE, JOINT_NAMES, clinical_rate_to_model
+from exo_dynamics.joints import clinical_rate_to_model
 
 from . import protocol
 from exo_sim.disturbances import Disturbances

@@ -116,7 +116,7 @@ def probe_scheduler(address: str, timeout_s: float) -> None:
                 try:
                     chunk = sock.recv(n - len(buf))
                 except socket.timeout:
-                    raise fail(f"a connection that accepted and then said nothing" if not buf else
+                    raise fail("a connection that accepted and then said nothing" if not buf else
                                f"a handshake cut short after {len(buf)} bytes") from None
                 except OSError as exc:
                     raise fail(f"a connection that failed ({exc.strerror or type(exc).__name__})") from None

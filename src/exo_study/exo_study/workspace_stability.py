@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
@@ -44,7 +44,7 @@ from exo_dynamics import ExoModel
 from exo_dynamics.boundary import error_boundary
 from exo_dynamics.ranges import OneLineParser, shared
 from exo_dynamics.errors import ExoError, ParameterError
-from exo_dynamics.joints import clinical_deg_to_model, clinical_rate_to_model
+from exo_dynamics.joints import clinical_rate_to_model
 
 from exo_sim.disturbances import Disturbances
 from exo_sim.fast import Engine, run_simulation
@@ -390,12 +390,8 @@ def figure(s: Slice, rows: Sequence[MapRow], path, subject: str | None = None) -
 def main(argv: list[str] | None = None) -> int:
     """``python -m exo_study.workspace_stability`` (``exo-experiment --stability-map --workspace``):
     the map over the pose space, its CSV, the boundary slice and the figure."""
-    import argparse
-    import platform
     import sys
-    import time
 
-    ws = sys.modules[__name__]
     p = OneLineParser(prog="python -m exo_study.workspace_stability", description=__doc__.splitlines()[0])
     p.add_argument("--subjects", nargs="+", default=None, metavar="NAME",
                    help="subjects (default: the five presets)")
