@@ -87,6 +87,9 @@ def test_the_loss_is_typed_and_agrees_with_the_plants_counts(realtime_bags, lock
     assert loss.sustained == (not loss.shortfalls)
     assert loss.safe_torque_periods == fin["safe_steps"] and loss.periods == fin["steps"]
     assert loss.safe_torque_share == pytest.approx(fin["safe_steps"] / fin["steps"])
+    # the host's share of the CPU time over the run (Linux: /proc/stat), carried into the loss
+    assert fin["host_steal_share"] is not None and 0.0 <= fin["host_steal_share"] <= 1.0
+    assert loss.host_steal_share == fin["host_steal_share"]
     if loss.rmse_ratio is not None:
         assert loss.within_target == (loss.rmse_ratio <= RMSE_RATIO_TARGET and loss.command_timeouts == 0)
     assert realtime_loss(load_bag(lockstep_bag).events, ref) is None  # lock-step: nothing lost

@@ -152,3 +152,21 @@ def test_real_calls_in_a_child_process():
     assert out["report"]["affinity"]["outcome"] == "applied"
     assert out["cpus"] == [min(os.sched_getaffinity(0))]
     assert out["report"]["mlockall"]["outcome"] in ("applied", "not_permitted")
+
+
+def test_steal_share_from_proc_stat(tmp_path):
+    """The hypervisor's share of the CPU time between two /proc/stat readings (user nice system
+    idle iowait irq softirq steal guest guest_nice, ticks); None where the file is unusable."""
+    from exo_ros_common.realtime import CpuTimes, steal_share
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.write_text("cpu  100 0 50 800 10 0 5 35 7 0\ncpu0 1 2 3\n")
+    b.write_text("cpu  160 0 70 860 10 0 5 95 9 0\n")
+    before, after = CpuTimes.now(str(a)), CpuTimes.now(str(b))
+    assert before == CpuTimes(1000, 35) and after == CpuTimes(1200, 95)
+    assert steal_share(before, after) == pytest.approx(60 / 200)
+    assert steal_share(after, before) is None and steal_share(None, after) is None
+    (tmp_path / "bad").write_text("intr 1 2 3\n")
+    assert CpuTimes.now(str(tmp_path / "bad")) is None and CpuTimes.now(str(tmp_path / "none")) is None
+    here = CpuTimes.now()                            # this machine (Linux): a reading
+    assert here is None or (here.total > 0 and 0 <= here.steal <= here.total)

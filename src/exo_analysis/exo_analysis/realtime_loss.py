@@ -43,6 +43,9 @@ class RealtimeLoss:
     rmse_ratio : float or None
     within_target : bool or None
         ``rmse_ratio <= RMSE_RATIO_TARGET`` and no command timeout (None without a reference).
+    host_steal_share : float or None
+        Share (0..1) of the machine's CPU time the hypervisor took during the run (the plant's
+        ``finished`` event; None where unknown): a stalled VM, not the loop, when it is large.
     """
 
     bag: str
@@ -58,6 +61,7 @@ class RealtimeLoss:
     reference_rmse_deg: float | None = None
     rmse_ratio: float | None = None
     within_target: bool | None = None
+    host_steal_share: float | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -76,6 +80,8 @@ class RealtimeLoss:
                     f"{'met' if self.within_target else 'NOT met'})")
         elif self.rmse_deg is not None:
             out += f"; RMSE {self.rmse_deg:.3f} deg (no lock-step reference given: --lockstep-reference)"
+        if self.host_steal_share is not None:
+            out += f"; the host took {self.host_steal_share * 100:.1f} % of the CPU time (steal)"
         return out
 
 
@@ -116,4 +122,10 @@ def realtime_loss(events: Sequence[dict], rows: Sequence, reference_rows: Sequen
     return RealtimeLoss(bag=bag, sustained=bool(fin["sustained"]), shortfalls=tuple(codes), periods=steps,
                         late_periods=late, safe_torque_periods=safe, command_timeouts=timeouts,
                         safe_torque_share=safe / periods, late_share=min(late, steps) / periods,
-                        rmse_deg=rmse, reference_rmse_deg=ref, rmse_ratio=ratio, within_target=within)
+                        rmse_deg=rmse, reference_rmse_deg=ref, rmse_ratio=ratio, within_target=within,
+                        host_steal_share=_share(fin.get("host_steal_share")))
+
+
+def _share(v) -> float | None:
+    """A share in [0, 1] from an event, or None (missing, or not one)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0 else None

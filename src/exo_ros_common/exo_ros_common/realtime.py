@@ -389,3 +389,39 @@ def settings_of(p: Mapping[str, Any]) -> RealtimeSettings | None:
 __all__: Sequence[str] = ("GcGuard", "GcMode", "Measure", "MeasureResult", "Outcome", "RealtimeReport",
                           "RealtimeSettings", "System", "apply", "apply_once", "off", "parameter_specs",
                           "release", "settings_of")
+
+
+# --------------------------------------------------------------------------- the host
+@dataclass(frozen=True)
+class CpuTimes:
+    """The machine's CPU time since boot, from the first line of ``/proc/stat``, in clock ticks:
+    ``total`` (user .. steal; guest time is already inside user and nice) and ``steal`` (time the
+    hypervisor ran something else while this VM wanted to run).
+
+    Why: on a virtual machine a busy host stalls the VM whatever the process measures do, and a
+    real-time run's late periods then say nothing about the loop; the share of steal over the run
+    (:func:`steal_share`) says whether that happened."""
+
+    total: int
+    steal: int
+
+    @classmethod
+    def now(cls, path: str = "/proc/stat") -> "CpuTimes | None":
+        """The current times, or None where ``path`` is missing or not in the Linux format."""
+        try:
+            with open(path) as f:
+                fields = f.readline().split()
+            ticks = [int(x) for x in fields[1:9]]
+        except (OSError, ValueError):
+            return None
+        if not fields or fields[0] != "cpu" or len(ticks) < 8:
+            return None
+        return cls(sum(ticks), ticks[7])
+
+
+def steal_share(before: CpuTimes | None, after: CpuTimes | None) -> float | None:
+    """The share (0-1) of the machine's CPU time between two readings that was stolen by the
+    hypervisor; None when either reading is missing or no time passed."""
+    if before is None or after is None or after.total <= before.total:
+        return None
+    return (after.steal - before.steal) / (after.total - before.total)

@@ -192,6 +192,7 @@ class PlantSimulator(Node):
         self.rt_report: realtime.RealtimeReport | None = None
         self.gc_guard: realtime.GcGuard | None = None
         self.rt_direct = bool(p["rt_direct"])
+        self._cpu_at_start: realtime.CpuTimes | None = None  # the host's CPU times at the run's start
         self.direct = None  # a composed controller's direct link (exo_bringup.direct), set by the composition
         self.encoder = (BufferedJointStateEncoder if p["rt_preallocate"] else JointStateEncoder)(COORDINATE_NAMES)
         if self.mode is Mode.REALTIME:
@@ -247,6 +248,8 @@ class PlantSimulator(Node):
         if kind == "finished" and self.gc_guard is not None:  # under what the run was recorded
             data = {**data, "realtime": self.rt_report.to_dict(), "gc": self.gc_guard.stats()}
             realtime.release(self.get_name())
+        if kind == "finished" and self.mode is Mode.REALTIME:  # was the VM stalled by its host?
+            data = {**data, "host_steal_share": realtime.steal_share(self._cpu_at_start, realtime.CpuTimes.now())}
         if kind == "finished" and self.direct is not None:  # what went through the composed link
             data = {**data, "direct_link": {"states": self.direct.states, "commands": self.direct.commands,
                                             "superseded_states": self.direct.dropped}}
@@ -444,6 +447,7 @@ class PlantSimulator(Node):
         if self.mode is Mode.REALTIME:
             self._apply_realtime()
             extra = (self.calibration or self._calibrate()).to_dict()
+            self._cpu_at_start = realtime.CpuTimes.now()
             epoch_s = time.monotonic() + (self.epoch_ns - time.time_ns()) * 1e-9
         flow = self.mode is Mode.LOCKSTEP and self.count_publishers(PROGRESS) > 0
         self.stepper = Stepper(self.plant, self.settings, self, self.end_k, self.epoch_ns, epoch_s, flow)
