@@ -357,6 +357,11 @@ def _params_file(folder: Path, nodes: tuple[dict, dict, dict]) -> Path:
     import yaml
 
     plant, ctrl, player = nodes
+    # SCHED_FIFO is opt-in in the config files (rt_fifo_priority: 0): every variant but those that
+    # switch it off runs with the priorities measured (plant and controller 50, the player 40)
+    plant, ctrl, player = ({"rt_fifo_priority": 50, **plant}, {"rt_fifo_priority": 50, **ctrl},
+                           {"rt_fifo_priority": 40, **player})
+    nodes = (plant, ctrl, player)
     path = folder / f"rt_{abs(hash(json.dumps(nodes, sort_keys=True)))}.yaml"
     nodes = json.loads(json.dumps({"plant_simulator": {"ros__parameters": plant},  # no shared objects:
                                    "exo_controller": {"ros__parameters": ctrl},     # rcl refuses YAML aliases
