@@ -343,14 +343,23 @@ ABLATION = (
     ("composed: no SCHED_FIFO", True, _all(rt_fifo_priority=0)),
     ("composed: no CPU pinning", True, _all(rt_affinity=False)),
     ("composed: no mlockall", True, _all(rt_mlockall=False)),
+    ("composed: gait player on the other CPU", True, ({}, {}, {"rt_cpus": [0]})),
     ("composed: none (as before issue #20)", True, ({**_OFF, "rt_direct": False, "rt_preallocate": False},
                                                     {**_OFF, "rt_preallocate": False}, dict(_OFF))),
     ("separate: all measures", False, ({}, {}, {})),
     ("separate: no SCHED_FIFO", False, _all(rt_fifo_priority=0)),
     ("separate: no CPU pinning", False, _all(rt_affinity=False)),
+    ("separate: plant and controller on their own CPUs", False, ({}, {"rt_cpus": [0]}, {"rt_affinity": False})),
     ("separate: none (as before issue #20)", False, ({**_OFF, "rt_preallocate": False},
                                                      {**_OFF, "rt_preallocate": False}, dict(_OFF))),
 )
+
+
+def _steal_pct(run: dict) -> float | None:
+    """The share of the machine's CPU time the hypervisor took during a real-time run, % (the
+    plant's ``finished`` event, /proc/stat; None where it is not known)."""
+    v = run.get("host_steal_share")
+    return None if v is None else 100.0 * v
 
 
 def _params_file(folder: Path, nodes: tuple[dict, dict, dict]) -> Path:
@@ -385,6 +394,11 @@ def ablation(args) -> str:
     markdown section of the results."""
     folder = Path(tempfile.mkdtemp(prefix="exo_bench_rt_"))
     variants = [v for v in ABLATION if not args.only or any(o in v[0] for o in args.only)]
+    envs = [("", {})]  # --compare-env: each variant also with each environment (before/after code)
+    for i, spec in enumerate(args.compare_env or []):
+        var, _, value = spec.partition("=")
+        envs.append((f" [{i + 1}] {var}={value if len(value) < 40 else '...' + value[-37:]}", {var: value}))
+    variants = [(name + tag, compose, nodes, env) for name, compose, nodes in variants for tag, env in envs]
     cycles = args.rt_cycles
     ref_bag, *_ = one_run("lockstep", 1000.0, cycles, "ct", compose=True)
     ref = _ct_rmse(ref_bag)
@@ -394,9 +408,9 @@ def ablation(args) -> str:
           f"lock-step reference RMSE {ref:.3f} deg; {_load()}", flush=True)
     for i in range(args.ablation_runs):
         k = i % len(variants)
-        for name, compose, nodes in variants[k:] + variants[:k]:
+        for name, compose, nodes, env in variants[k:] + variants[:k]:
             sched: dict = {}
-            bag, cpu, _, _ = one_run("realtime", 1000.0, cycles, "ct", compose=compose,
+            bag, cpu, _, _ = one_run("realtime", 1000.0, cycles, "ct", env_extra=env, compose=compose,
                                      params=_params_file(folder, nodes), sched=sched,
                                      ok_codes=(0, 1, 3))  # 1: no period ran on a command (a starved run: a result)
             fin = finished(bag)  # (a failed start has no finished event: that raises, as it should)
@@ -428,8 +442,8 @@ def ablation(args) -> str:
              f"{ref:.3f} deg.", "",
              "| variant | late periods | safe-torque periods | command timeouts | latency p50 / p99 / max, ms | "
              "period error p99, us | CT RMSE, deg (x lock-step) | GC collections, max pause ms | run-queue wait, us/period | "
-             "1-min load | measures (plant) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "1-min load | host steal, % | measures (plant) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, *_ in variants:
         runs = res[name]
         if not runs:
@@ -444,12 +458,13 @@ def ablation(args) -> str:
             f"{med(runs, lambda r: r.get('latency_ms_max')):.1f} | {med(runs, lambda r: r.get('period_error_us_p99')):.0f} | "
             f"{rm:.3f} ({rm / ref:.2f}) | {med(runs, lambda r: (r.get('gc') or {}).get('collections')):.0f}, "
             f"{med(runs, lambda r: (r.get('gc') or {}).get('pause_ms_max')):.2f} | {med(runs, wait_us):.1f} | "
-            f"{med(runs, lambda r: r['load_1min']):.1f} | {meas} |")
-    lines += ["", "Per run (late periods / safe-torque periods / latency p99 ms / RMSE deg):", ""]
+            f"{med(runs, lambda r: r['load_1min']):.1f} | {med(runs, _steal_pct):.1f} | {meas} |")
+    lines += ["", "Per run (late periods / safe-torque periods / latency p99 ms / RMSE deg / host steal %):", ""]
     for name, *_ in variants:
         lines.append(f"- {name}: " + "; ".join(
             f"{r.get('missed_periods')} / {r['safe_steps']} / {r.get('latency_ms_p99') or float('nan'):.2f} / "
-            f"{r['rmse_deg'] or float('nan'):.3f}" for r in res[name]))
+            f"{r['rmse_deg'] or float('nan'):.3f} / {_steal_pct(r) if _steal_pct(r) is not None else float('nan'):.1f}"
+            for r in res[name]))
     lines.append("")
     text = "\n".join(lines)
     print(text)
@@ -488,7 +503,8 @@ def main() -> None:
                     help="also run every lock-step run with the plant and the controller in one process "
                          "(exo-bringup --compose), interleaved")
     ap.add_argument("--compare-env", metavar="VAR=VALUE", action="append",
-                    help="also run every lock-step run and ping-pong with this variable set (interleaved; "
+                    help="also run every lock-step run and ping-pong (with --ablation: every real-time variant) with this "
+                         "variable set (interleaved; "
                          "repeatable: one variant each)")
     ap.add_argument("--ablation", action="store_true",
                     help="real-time ablation: CT runs of every measure switched off alone (composed and separate), "

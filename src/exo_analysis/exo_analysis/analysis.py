@@ -538,6 +538,15 @@ class _Cycles:
         return max(1, math.ceil((c + 1) * T / dt - 1e-9) - math.ceil(c * T / dt - 1e-9))
 
 
+def cycle_index(stamp_ns, epoch_ns: int, period_s: float) -> np.ndarray:
+    """The gait cycle of each stamp (int array, the shape of ``stamp_ns``): floor of the time since
+    the cycles' origin ``epoch_ns`` over the cycle's period, with 1e-9 of a period's tolerance for
+    rounding (a sample on a boundary belongs to the cycle it starts). Every per-cycle split of a
+    bag (the metrics here, :mod:`exo_analysis.interaction`) uses it."""
+    rel_s = (np.asarray(stamp_ns) - epoch_ns) * 1e-9
+    return np.floor(rel_s / float(period_s) + 1e-9).astype(int)
+
+
 def _cycles(run: BagRun, t_grid: np.ndarray, step_ns: int, problems: list) -> _Cycles:
     if run.period_s is None:  # the whole run is one cycle
         T = (t_grid[-1] - t_grid[0]) * 1e-9 + step_ns * 1e-9
@@ -545,7 +554,7 @@ def _cycles(run: BagRun, t_grid: np.ndarray, step_ns: int, problems: list) -> _C
                        step_ns * 1e-9, True)
     T = float(run.period_s)
     rel_all = (t_grid - run.epoch_ns) * 1e-9
-    cycle_of = np.floor(rel_all / T + 1e-9).astype(int)
+    cycle_of = cycle_index(t_grid, run.epoch_ns, T)
     seen = int(cycle_of.max()) + 1 if len(cycle_of) else 0
     n_cycles = min(int(run.cycles), seen) if run.cycles else seen
     if run.cycles and run.cycles > seen:

@@ -104,7 +104,7 @@ def analyze_interaction(path, problems: list | None = None):
     """
     from exo_bag.reader import read_bag
 
-    from .analysis import _at, _joint_arrays, _run_settings, load_bag
+    from .analysis import _at, _joint_arrays, _run_settings, cycle_index, load_bag
 
     problems = [] if problems is None else problems
     path = Path(path)
@@ -152,13 +152,14 @@ def analyze_interaction(path, problems: list | None = None):
     n_cycles = int(run.cycles) if run.cycles else int(math.floor((d_st[-1] - run.epoch_ns) / T_ns + 1e-9)) + 1
     err_h = model_rate_to_clinical_deg(q_d - qh_at)
     err_e = model_rate_to_clinical_deg(q_d - qe_at)
-    rel = d_st - run.epoch_ns
+    d_cycle = cycle_index(d_st, run.epoch_ns, T)
+    cuff_cycle = [cycle_index(st, run.epoch_ns, T) for st, _ in cuffs]
     rows, trace = [], None
     for c in range(n_cycles):
-        lo, hi = run.epoch_ns + c * T_ns, run.epoch_ns + (c + 1) * T_ns
-        sel = (rel >= c * T_ns - 1) & (rel < (c + 1) * T_ns - 1) & ok_h & ok_e & np.isfinite(q_d).all(1)
+        lo = run.epoch_ns + c * T_ns
+        sel = (d_cycle == c) & ok_h & ok_e & np.isfinite(q_d).all(1)
         diverged = diverged_at is not None and float(diverged_at) < (c + 1) * T
-        in_cycle = [(st >= lo) & (st < hi) for st, _ in cuffs]
+        in_cycle = [cc == c for cc in cuff_cycle]
         states = int(max((m.sum() for m in in_cycle), default=0))
         row = InteractionRow(str(path), controller, c, bool(diverged), int(sel.sum()), states)
         if not diverged and sel.any():

@@ -33,8 +33,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from exo_dynamics.errors import ParameterError, ShapeError
+from exo_dynamics.errors import ParameterError
 from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES, TRUNK_UPRIGHT, clinical_rate_to_model
+
+from .plant import held_torque
 
 
 #: The plant models the node can step (``plant_model``).
@@ -142,9 +144,7 @@ class CoupledSteppedPlant:
 
     def advance(self, tau) -> bool:
         """Hold ``tau`` (6,) on the exoskeleton's joints for one control period. False once diverged."""
-        tau = np.ascontiguousarray(tau, dtype=float)
-        if tau.shape != (6,):
-            raise ShapeError(f"tau: expected 6 torques, got shape {tau.shape}")
+        tau = held_torque(tau)
         if self.diverged:
             return False
         self.tau = tau

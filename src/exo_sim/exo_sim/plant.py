@@ -71,6 +71,21 @@ class StreamedDesired:
         return self.pelvis_reference.pelvis_y(t)
 
 
+def held_torque(tau) -> np.ndarray:
+    """``tau`` as the (6,) float array a stepped plant holds for one control period (the rigid
+    :class:`SteppedPlant` and :class:`exo_sim.coupled_plant.CoupledSteppedPlant` check it alike).
+
+    Raises
+    ------
+    ShapeError
+        If ``tau`` is not 6 torques.
+    """
+    tau = np.ascontiguousarray(tau, dtype=float)
+    if tau.shape != (6,):
+        raise ShapeError(f"tau: expected 6 torques, got shape {tau.shape}")
+    return tau
+
+
 class SteppedPlant:
     """The legs of one model under a held torque, stepped by the node.
 
@@ -159,9 +174,7 @@ class SteppedPlant:
 
     def advance(self, tau) -> bool:
         """Hold ``tau`` (6,) for one control period. Returns False once the legs diverged."""
-        tau = np.ascontiguousarray(tau, dtype=float)
-        if tau.shape != (6,):
-            raise ShapeError(f"tau: expected 6 torques, got shape {tau.shape}")
+        tau = held_torque(tau)
         if self.diverged:
             return False
         self.tau = tau
@@ -203,7 +216,6 @@ class SteppedPlant:
     def _sub_step_compiled(self, q, v, tau: np.ndarray, t_end: float):
         """One RK4 sub-step by the compiled kernel: (q, v, out of bounds at t_end)."""
         step, P, arm = self._compiled
-        cfg = self.settings
         q_d = np.ascontiguousarray(self.reference.evaluate(t_end)[0], dtype=float)
         qn, vn = np.empty(6), np.empty(6)
         out = step(P, arm, q, v, tau, self.h, q_d, self._bounds, qn, vn)

@@ -112,6 +112,11 @@ _TABLE2 = (float_tuple(TABLE2_KP), float_tuple(TABLE2_KD))
 SUSTAINABLE_SHARE = 0.5
 #: The last period of a run without a length (until stopped).
 UNTIL_STOPPED = 2 ** 62
+#: Real time: events that can come at the control rate (a stall ends, commands resume) are
+#: published and recorded at once but not logged one by one while the run goes: one rclpy log
+#: line costs about 0.4 ms of the loop's thread (measured, docs/realtime.md), so logging each
+#: stall made the next one; their count is logged with the ``finished`` event.
+QUIET_IN_REALTIME = frozenset({"stall", "commands_resumed"})
 
 
 class PlantSimulator(Node):
@@ -186,6 +191,7 @@ class PlantSimulator(Node):
         self.epoch_ns = 0
         self.exit_code = 0
         self.finish_wall: float | None = None
+        self.unlogged: dict[str, int] = {}  # real time: QUIET_IN_REALTIME events not logged, by kind
         # real time (issue #20, exo_ros_common.realtime): the process measures, applied before the
         # calibration; what applied goes into the started and finished events
         self.rt_settings = realtime.settings_of(p) if self.mode is Mode.REALTIME else None
@@ -254,6 +260,12 @@ class PlantSimulator(Node):
             data = {**data, "direct_link": {"states": self.direct.states, "commands": self.direct.commands,
                                             "superseded_states": self.direct.dropped}}
         self.event_pub.publish(String(data=json.dumps({"event": kind, "t_s": t_s, **data})))
+        if self.mode is Mode.REALTIME and kind in QUIET_IN_REALTIME:
+            self.unlogged[kind] = self.unlogged.get(kind, 0) + 1
+            return
+        if kind == "finished" and self.unlogged:
+            self.get_logger().info("events of the run on /exo_sim/events, not logged one by one: " +
+                                   ", ".join(f"{n} {k}" for k, n in sorted(self.unlogged.items())))
         self.get_logger().info(f"event {kind} {data if data else ''}".strip())
         if kind == "finished":
             self.finish_wall = time.monotonic()
