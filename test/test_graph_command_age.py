@@ -18,6 +18,7 @@ from exo_dynamics.joints import clinical_deg_to_model
 from exo_gait_player.default import default_reference
 from exo_gait_player.reference import GaitReference
 from exo_study import workspace_stability as ws
+from exo_sim.stepping import EndReason
 
 from graph_harness import DEADLINE_S, Graph, client_node, wait_for
 
@@ -114,7 +115,7 @@ def test_realtime_pd_at_its_worst_pose_with_a_stalled_controller_does_not_diverg
         fin = stop_plant_and_finish(g, watch)
     age = [e for e in watch.events if e.get("event") == "command_age" and e.get("controller") == "pd"][-1]
     assert age["max_command_age_periods"] == 0 and age["safe_periods"] == 0
-    assert fin["reason"] == "stopped by a signal" and fin["max_command_age"] == 0
+    assert fin["reason"] == EndReason.STOPPED.value and fin["max_command_age"] == 0
     assert fin["safe_steps"] >= 300                        # the stall rode on the safe torque
     assert not [e for e in watch.events if e.get("event") == "diverged"]
 
@@ -150,5 +151,5 @@ def test_realtime_law_switch_mid_run_sets_the_new_laws_age(tmp_path, ros_domain)
     assert ages["ct"]["max_command_age_periods"] == 1 and ages["ct"]["safe_periods"] >= 1
     assert ages["pd"]["max_command_age_periods"] == 0 and ages["pd"]["safe_periods"] == 0
     assert ages["pd"]["t_s"] > 0.0                          # mid-run
-    assert fin["reason"] == "stopped by a signal" and fin["max_command_age"] == 0
+    assert fin["reason"] == EndReason.STOPPED.value and fin["max_command_age"] == 0
     assert not [e for e in watch.events if e.get("event") == "diverged"]

@@ -16,6 +16,7 @@ import pytest
 from exo_analysis.analysis import load_bag
 from exo_bag.reader import read_bag
 from exo_ros_common.frames import Frame
+from exo_sim.stepping import EndReason
 
 from graph_harness import DEADLINE_S, Graph, client_node
 
@@ -106,7 +107,7 @@ def test_killed_controller_gets_the_safe_torque_and_the_result_says_it_was_gone(
     timeouts = [e for e in run.events if e["event"] == "command_timeout"]
     assert len(timeouts) == 1 and timeouts[0]["controller_alive"] is False, timeouts
     fin = [e for e in run.events if e["event"] == "finished"][-1]
-    assert fin["reason"] == "done" and fin["safe_steps"] > 0 and fin["command_timeouts"] == 1
+    assert fin["reason"] == EndReason.DONE.value and fin["safe_steps"] > 0 and fin["command_timeouts"] == 1
     js = read_bag(bag)["/joint_states"]
     safe = Frame.mask(js.frame_id, Frame.SAFE_TORQUE, js.count)
     first = int(np.argmax(safe))

@@ -17,6 +17,7 @@ import pytest
 from exo_analysis.analysis import load_bag
 from exo_bag.reader import read_bag
 from exo_gait_player.default import default_reference
+from exo_sim.stepping import EndReason
 
 from graph_harness import DEADLINE_S, Graph, client_node, ros_env, wait_for
 
@@ -232,7 +233,7 @@ def test_bringup_stops_in_order_on_sigterm_and_every_bag_is_finished(tmp_path, r
     with AnyReader(bags) as reader:                         # finished: no recovery needed
         assert sum(c.msgcount for c in reader.connections if c.topic == "/joint_states") > 0
     fin = [e for e in load_bag(bags[0]).events if e["event"] == "finished"][-1]
-    assert fin["reason"] == "stopped by a signal"
+    assert fin["reason"] == EndReason.STOPPED.value
 
 
 def test_controller_death_under_bringup_lets_the_plant_finish_on_safe_torque(tmp_path, ros_domain):

@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from exo_sim.stepping import EndReason
+
 from graph_harness import DEADLINE_S, client_node, node_command, ros_env
 
 pytestmark = pytest.mark.ros
@@ -84,7 +86,7 @@ def test_readme_controller_drives_the_lone_plant(tmp_path, ros_domain):
     ctrl_out = (tmp_path / "ctrl.log").read_text()
     assert ctrl.returncode == 0 and "Traceback" not in ctrl_out, ctrl_out  # a clean stop
     fin = [e for e in events if e.get("event") == "finished"][-1]
-    assert fin["reason"] == "done" and fin["steps"] == 2000, fin
+    assert fin["reason"] == EndReason.DONE.value and fin["steps"] == 2000, fin
     assert fin["safe_steps"] == 0 and fin["command_timeouts"] == 0 and fin["stale_commands"] == 0, fin
     started = [e for e in events if e.get("event") == "started"][-1]
     assert started["epoch_ns"] == 0                     # its own reference from time 0: no stream

@@ -12,7 +12,7 @@ from exo_dynamics.errors import ParameterError
 from exo_gait_player.default import default_reference
 from exo_sim.plant import SteppedPlant
 from exo_sim.simulate import SimSettings, simulate
-from exo_sim.stepping import (EXIT_DIVERGED, EXIT_OK, Mode, SafeTorque, Stepper, SteppingSettings)
+from exo_sim.stepping import (EXIT_DIVERGED, EXIT_OK, EndReason, Mode, SafeTorque, Stepper, SteppingSettings)
 
 MODEL = ExoModel.from_subject("M01")
 REF = default_reference(1.2)
@@ -77,7 +77,7 @@ def test_lockstep_applies_each_answer_to_its_state_and_matches_the_offline_loop(
     np.testing.assert_array_equal(np.diff([s[0] for s in sink.states]), 1_000_000)
     assert sink.clocks == [5_000_000_000 + k * 10_000_000 for k in range(31)]  # 100 Hz and the last
     fin = sink.last("finished")
-    assert fin["steps"] == 300 and fin["safe_steps"] == 0 and fin["reason"] == "done"
+    assert fin["steps"] == 300 and fin["safe_steps"] == 0 and fin["reason"] == EndReason.DONE.value
     # the same closed loop offline (sampled mode, same offsets): identical states
     q0, qd0, _ = REF.evaluate(0.0)
     from exo_dynamics.joints import clinical_rate_to_model
@@ -146,10 +146,10 @@ def test_stale_duplicate_and_unstamped_commands():
     assert len(sink.states) == 2
     st.on_command(None, answer(sink.states[-1])[1], 0.003)  # no stamp: answers the current state
     assert len(sink.states) == 3
-    st.abort(0.004, "signal")
+    st.abort(0.004, EndReason.STOPPED)
     fin = sink.last("finished")
     # the repeated answer is an answer to a state that has gone by: stale, like the first two
-    assert (fin["stale_commands"], fin["duplicate_commands"], fin["reason"]) == (3, 0, "signal")
+    assert (fin["stale_commands"], fin["duplicate_commands"], fin["reason"]) == (3, 0, EndReason.STOPPED.value)
 
 
 def test_watchdog_safe_torque_recomputed_each_period_then_resume():
@@ -401,7 +401,7 @@ def test_realtime_answers_within_the_period_are_applied_without_delay():
     assert len(sink.states) == 301 and not any(s[4] for s in sink.states)
     for prev, cur in zip(sink.states[:-1], sink.states[1:]):
         np.testing.assert_allclose(cur[3], answer(prev)[1], atol=1e-12)   # age 0
-    st.abort(100.4, "signal")
+    st.abort(100.4)
     fin = sink.last("finished")
     assert fin["missed_periods"] == 0 and fin["safe_steps"] == 0 and fin["stalls"] == 0
     assert fin["latency_ms_p50"] == pytest.approx(0.4, abs=1e-6)
@@ -412,7 +412,7 @@ def test_realtime_command_age_lowered_by_the_node_refuses_one_period_old_answers
     arriving one period late then gives the safe torque, none is applied as a delay."""
     st, sink = run_realtime(1.4, 100, setup=lambda s: s.set_max_command_age(0))
     assert all(s[4] for s in sink.states[1:])
-    st.abort(100.1, "signal")
+    st.abort(100.1)
     fin = sink.last("finished")
     assert fin["max_command_age"] == 0 and fin["safe_steps"] == fin["steps"] > 0
     st, sink = run_realtime(1.4, 100)                     # the same answers at age 1: applied
@@ -444,7 +444,7 @@ def test_realtime_plant_stall_is_caught_up_period_by_period_on_the_safe_torque()
     assert 45 <= safe.sum() <= 52                              # the stalled periods, no held torque
     stall = sink.last("stall")
     assert stall["cause"] == "plant" and 45 <= stall["periods"] <= 52
-    st.abort(100.5, "signal")
+    st.abort(100.5)
     assert sink.last("finished")["missed_periods"] >= 45
 
 
@@ -467,7 +467,7 @@ def test_realtime_stale_duplicate_future_commands():
     st.on_command(stamp, tau, 100.0013)                       # duplicate
     st.on_command(stamp - 1_000_000, tau, 100.0014)           # older than the one in hand
     st.on_command(stamp + 5_000_000, tau, 100.0015)           # a state not published yet
-    st.abort(100.002, "signal")
+    st.abort(100.002)
     fin = sink.last("finished")
     assert (fin["duplicate_commands"], fin["stale_commands"]) == (1, 2)
 

@@ -2,7 +2,7 @@
 and the late-period count never exceeds the run's periods. Fake clock, no ROS, deterministic
 (the stepper and helpers of test_stepping)."""
 
-from exo_sim.stepping import EXIT_ERROR, EXIT_OK, NO_COMMAND_APPLIED, Mode
+from exo_sim.stepping import EXIT_ERROR, EXIT_OK, NO_COMMAND_APPLIED, EndReason, Mode
 
 from test_stepping import P, make, run_realtime
 
@@ -59,7 +59,7 @@ def test_a_controller_that_acted_once_keeps_the_run_a_success():
     # ours: the boundary of the rule: one period on a command is a run the controller acted in
     st, sink = run_realtime(0.4, 300, end_k=300, dead=(0.002, 1.0))
     fin = sink.last("finished")
-    assert fin["safe_steps"] < fin["steps"] and st.exit_code == EXIT_OK and fin["reason"] == "done"
+    assert fin["safe_steps"] < fin["steps"] and st.exit_code == EXIT_OK and fin["reason"] == EndReason.DONE.value
     assert not fin["sustained"]  # yet it says the safe torque carried most of it
 
 

@@ -97,7 +97,7 @@ from .disturbances import Disturbances
 from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg, warm_up
 from .plant_params import PLANT, parse_wait
 from .startup import Calibration, DesiredSource, StartPlan, Startup, calibrate
-from .stepping import EXIT_ERROR, Mode, SafeTorque, Stepper, SteppingSettings
+from .stepping import EXIT_ERROR, EndReason, Mode, SafeTorque, Stepper, SteppingSettings
 
 
 def float_tuple(v) -> tuple:
@@ -596,7 +596,7 @@ class PlantSimulator(Node):
     def close(self) -> None:
         """On a stop signal mid-run: the ``finished`` event says so (then the node exits 0)."""
         if self.stepper is not None and not self.stepper.finished:
-            self.stepper.abort(time.monotonic(), "stopped by a signal")
+            self.stepper.abort(time.monotonic(), EndReason.STOPPED)
 
 
 def _done(node: PlantSimulator) -> bool:

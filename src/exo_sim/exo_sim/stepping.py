@@ -71,8 +71,19 @@ SUSTAINED_RATE_SHARE = 0.95
 SUSTAINED_LATE_SHARE = 0.05
 
 
+class EndReason(str, enum.Enum):
+    """Why a run ended: the ``reason`` of the ``finished`` event (its value, a sentence for people;
+    code compares the member)."""
+
+    DONE = "done"
+    DIVERGED = "diverged"
+    #: no period ran on a command (exit code EXIT_ERROR: a run on the safe torque alone is no result)
+    NO_COMMAND_APPLIED = "no command applied: every period ran on the safe torque"
+    STOPPED = "stopped by a signal"
+
+
 #: The end reason of a run in which no period ran on a command (exit code EXIT_ERROR).
-NO_COMMAND_APPLIED = "no command applied: every period ran on the safe torque"
+NO_COMMAND_APPLIED = EndReason.NO_COMMAND_APPLIED
 
 
 class Mode(enum.Enum):
@@ -225,7 +236,7 @@ class Stepper:
         self.started = False
         self.finished = False
         self.exit_code = EXIT_OK
-        self.end_reason = ""
+        self.end_reason: EndReason | None = None
         # lock-step
         self._awaiting_since: float | None = None   # wall time the current state went out
         self._answer: np.ndarray | None = None       # its answer, held back by flow control
@@ -285,7 +296,7 @@ class Stepper:
         """One period under ``tau``; publish the new state; False if the run ended."""
         if not self.plant.advance(tau):
             self._event("diverged", diverged_at_s=self.plant.diverged_at_s)
-            self._finish(now, EXIT_DIVERGED, "diverged")
+            self._finish(now, EXIT_DIVERGED, EndReason.DIVERGED)
             return False
         self.stats.steps += 1
         if safe:
@@ -296,7 +307,7 @@ class Stepper:
                 self._draining = True  # hold the end until the recorder has the last state
                 self._drain_since = now
             else:
-                self._finish(now, EXIT_OK, "done")
+                self._finish(now, EXIT_OK, EndReason.DONE)
             return False
         return True
 
@@ -318,7 +329,7 @@ class Stepper:
             self._publish(False, now)
             self._awaiting_since = now
         if self.end_k <= 0 and self.s.mode is Mode.LOCKSTEP:
-            self._finish(now, EXIT_OK, "done")
+            self._finish(now, EXIT_OK, EndReason.DONE)
 
     def on_controller(self, alive: bool, now: float) -> None:
         """Whether the controller is alive, as the node observes it (lock-step: an alive
@@ -373,7 +384,7 @@ class Stepper:
                 self._event("recorder_stalled", waited_s=now - self._drain_since,
                             acked_step=self._acked_k, step=self.plant.k)
                 self.flow_control = False
-                self._finish(now, EXIT_OK, "done")
+                self._finish(now, EXIT_OK, EndReason.DONE)
             return
         if self.flow_control and self._blocked_since is not None:
             if now - self._blocked_since > self.s.record_timeout_s:
@@ -403,10 +414,10 @@ class Stepper:
                         safe_torque=self.s.safe_torque.value)
             self.on_timer(now)
 
-    def abort(self, now: float, reason: str) -> None:
+    def abort(self, now: float, reason: EndReason = EndReason.STOPPED) -> None:
         """End the run early (a stop signal): the ``finished`` event says why."""
         if not self.finished:
-            self._finish(now, EXIT_OK, reason)
+            self._finish(now, EXIT_OK, EndReason(reason))
 
     # ------------------------------------------------------------------ lock-step
     def _blocked(self) -> bool:
@@ -416,7 +427,7 @@ class Stepper:
     def _unblock(self, now: float) -> None:
         if self._draining:
             if not self.flow_control or self._acked_k >= self.plant.k:
-                self._finish(now, EXIT_OK, "done")
+                self._finish(now, EXIT_OK, EndReason.DONE)
             return
         if self._blocked_since is not None and not self._blocked():
             self.stats.recorder_waits += 1
@@ -489,7 +500,7 @@ class Stepper:
             st.ticks += 1
             self._publish(False, now)
             if self.end_k <= 0:
-                self._finish(now, EXIT_OK, "done")
+                self._finish(now, EXIT_OK, EndReason.DONE)
             return
         st.tick_errors_s.append(now - self._last_tick - self.period_s)
         self._last_tick = now
@@ -539,7 +550,8 @@ class Stepper:
         """The ``finished`` event's data."""
         st = self.stats
         wall = max(now - getattr(self, "run_start_s", now), 0.0)
-        out = {"reason": self.end_reason, "steps": st.steps, "safe_steps": st.safe_steps,
+        out = {"reason": self.end_reason.value if self.end_reason is not None else None,
+               "steps": st.steps, "safe_steps": st.safe_steps,
                "bad_commands": st.bad_commands, "stale_commands": st.stale_commands,
                "duplicate_commands": st.duplicate_commands, "command_timeouts": st.command_timeouts, "wall_s": wall,
                "steps_per_wall_s": st.steps / wall if wall > 0 else 0.0}
@@ -582,7 +594,7 @@ class Stepper:
                    max_command_age=self.max_command_age)
         return out
 
-    def _finish(self, now: float, code: int, reason: str) -> None:
+    def _finish(self, now: float, code: int, reason: EndReason) -> None:
         if code == EXIT_OK and self.stats.steps > 0 and self.stats.safe_steps == self.stats.steps:
             # the controller never acted: a run on the safe torque alone is no result (#21)
             code, reason = EXIT_ERROR, NO_COMMAND_APPLIED
