@@ -19,7 +19,7 @@ from exo_bag.reader import read_bag
 from exo_control.desired import ReferenceMode
 from exo_dynamics.joints import JOINT_NAMES
 
-from graph_harness import Graph
+from graph_harness import DEADLINE_S, Graph, client_node
 from test_graph_lockstep import _bringup, _offline, _problems
 from test_graph_signals import ROUNDS, STOP_WITHIN_S, _bag_ok, _signal_later
 
@@ -167,21 +167,36 @@ def test_composed_controller_is_never_taken_as_gone(tmp_path, ros_domain):
     torque, no timeout)."""
     import time
 
-    from exo_ros_common.interfaces import ALIVE_LEASE_S
+    from sensor_msgs.msg import JointState
+
+    from exo_ros_common.interfaces import ALIVE_LEASE_S, RECORD_QOS
+    from exo_sim.stepping import EndReason
 
     bag = tmp_path / "bag"
+    after = 2000  # states (2 s of simulated time) watched once the expiry is seen
     with Graph(ros_domain, tmp_path) as g:
         g.start("recorder", bag_dir=str(bag))
-        g.start("player", cycles=20)
+        g.start("player", cycles=20)  # longer than the test needs: the test ends the run
         p = g.start("plant_controller")
         g.wait_log("plant_controller", "event started")
         p.send_signal(signal.SIGSTOP)
         time.sleep(ALIVE_LEASE_S + 1.0)  # the fault is a duration: longer than the lease
         p.send_signal(signal.SIGCONT)
-        assert p.wait(timeout=300) == 0, g.log("plant_controller")
+        g.wait_log("plant_controller", "controller liveliness: 0 alive")
+        states = []
+        with client_node(ros_domain, "test_watch") as (node, ex):
+            node.create_subscription(JointState, "/joint_states", states.append, RECORD_QOS)
+            t0 = time.monotonic()
+            # a controller taken as gone would have had the safe torque (a timeout) within these
+            while len(states) < after and p.poll() is None:
+                assert time.monotonic() - t0 < DEADLINE_S, f"{len(states)} of {after} states"
+                ex.spin_once(timeout_sec=0.05)
+        assert g.stop("plant_controller")[0] == 0, g.log("plant_controller")
         log = g.log("plant_controller")
         for key in ("player", "recorder"):
             assert g.stop(key)[0] == 0, g.log(key)
     assert "controller liveliness: 0 alive" in log and "(in this process)" in log, log[-3000:]
     fin = [e for e in load_bag(bag).events if e["event"] == "finished"][-1]
-    assert fin["reason"] == "done" and fin["safe_steps"] == 0 and fin["command_timeouts"] == 0, fin
+    assert fin["reason"] in (EndReason.DONE.value, EndReason.STOPPED.value), fin
+    assert fin["safe_steps"] == 0 and fin["command_timeouts"] == 0, fin
+    assert fin["steps"] >= after, fin

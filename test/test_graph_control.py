@@ -16,7 +16,7 @@ from exo_analysis.analysis import analyze_bags, load_bag
 from exo_bag.reader import read_bag
 from exo_dynamics import ExoModel
 
-from graph_harness import DEADLINE_S, Graph, client_node, wait_for
+from graph_harness import DEADLINE_S, Graph, client_node
 
 pytestmark = pytest.mark.ros
 #: Events that are not the plant's stepping story (the player's, the controller's, the recorder's).

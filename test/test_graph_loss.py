@@ -268,6 +268,6 @@ def test_controller_death_under_bringup_lets_the_plant_finish_on_safe_torque(tmp
     kinds = [e["event"] for e in run.events]
     assert "command_timeout" in kinds
     fin = [e for e in run.events if e["event"] == "finished"][-1]
-    assert fin["reason"] == "done" and fin["steps"] == end_step(2) and fin["safe_steps"] > 0
+    assert fin["reason"] == EndReason.DONE.value and fin["steps"] == end_step(2) and fin["safe_steps"] > 0
     js = read_bag(bag)["/joint_states"]
     assert js.count == end_step(2) + 1 and js.frame_id[-1] == "safe_torque"
