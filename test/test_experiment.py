@@ -361,6 +361,16 @@ def test_multi_cycle_trials_have_rows_per_cycle(engine):
     sums = summarize(three)
     assert len(sums) == 2 * 3 and {s.reading.cycle for s in sums} == {0, 1, 2}
     assert three[0].to_dict()["cycle"] == 0 and "cycle" not in one[0].to_dict()
+    # the paper's numbers (its one-cycle protocol) beside cycle 0 only, and said so for the others
+    from exo_study import report
+    from exo_study.experiment_cli import per_reading
+
+    text = per_reading(report.table6_markdown, sums)
+    blocks = text.split("Reading: ")[1:]
+    assert len(blocks) == 3 and [b.split("\n")[0].count("cycle") for b in blocks] == [1, 1, 1]
+    with_paper = ["[brackets]: the paper's Table 6" in b for b in blocks]
+    assert with_paper == [True, False, False], with_paper
+    assert all("Cycle 1" in b or "Cycle 2" in b for b in blocks[1:]) and "Cycle 0" not in blocks[0]
 
 
 def test_cycles_validated_and_on_the_cli(tmp_path, capsys):

@@ -383,13 +383,28 @@ class Progress:
         sys.stderr.flush()
 
 
+def paper_comparable(reading) -> bool:
+    """Whether the paper's numbers belong beside a reading: its protocol is one cycle from the
+    initial offsets, which a multi-cycle trial's first cycle also is; a later cycle starts where the
+    one before ended (the offsets are gone), so it is not the paper's experiment."""
+    return reading is None or reading.cycle in (None, 0)
+
+
 def per_reading(table, summaries) -> str:
-    """``table(summaries)`` once per reading (e.g. per cycle of multi-cycle trials: the tables index a
-    law's row by condition and mode only), in first-seen order."""
+    """``table(summaries, with_paper=...)`` once per reading (e.g. per cycle of multi-cycle trials: the
+    tables index a law's row by condition and mode only), in first-seen order; the paper's numbers
+    beside the readings :func:`paper_comparable` admits only."""
     readings = list(dict.fromkeys(s.reading for s in summaries))
     if len(readings) <= 1:
-        return table(summaries)
-    return "\n".join(table([s for s in summaries if s.reading == r]) for r in readings)
+        return table(summaries, with_paper=paper_comparable(readings[0] if readings else None))
+    parts = []
+    for r in readings:
+        part = table([s for s in summaries if s.reading == r], with_paper=paper_comparable(r))
+        if not paper_comparable(r):
+            part += (f"(Cycle {r.cycle}: the paper's numbers are not shown beside it; they are of its "
+                     f"one-cycle protocol, which cycle 0 is.)\n")
+        parts.append(part)
+    return "\n".join(parts)
 
 
 def write_outputs(result, summaries, out: Path, figures: bool) -> list[Path]:
