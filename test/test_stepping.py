@@ -436,6 +436,29 @@ def test_realtime_one_period_late_is_a_delay_two_is_never_held():
     assert "diverged" in sink.kinds()                       # ... and PD diverges (why the default is 1)
 
 
+def test_realtime_pacer_on_the_period_boundaries_counts_no_jitter_as_late():
+    """pacer_delay: the time to the next boundary of the run's periods (where the node starts its
+    timer). Ticks on the boundaries with up to 40 % of a period of jitter either way make no late
+    period; the same jitter (a few us) around half a period, the phase of a timer started anywhere,
+    made about one late period in four ticks."""
+    st, _ = make(mode=Mode.REALTIME, end_k=300)
+    assert st.pacer_delay(100.0003) == pytest.approx(0.0007, abs=1e-9)
+    assert st.pacer_delay(99.9996) == pytest.approx(0.0004, abs=1e-9)
+    assert make()[0].pacer_delay(100.0003) == 0.0  # lock-step: no phase to keep
+
+    def late_periods(phase, jitter):
+        st, sink = make(mode=Mode.REALTIME, end_k=300)
+        st.start(99.5)
+        rng = np.random.default_rng(3)
+        for i in range(301):
+            st.on_timer(100.0 + (i + phase + rng.uniform(-jitter, jitter)) * P)
+        st.abort(101.0)
+        return sink.last("finished")["missed_periods"]
+
+    assert late_periods(0.0, 0.4) == 0
+    assert late_periods(0.5, 0.004) > 50  # measured: 79 of 300
+
+
 def test_realtime_plant_stall_is_caught_up_period_by_period_on_the_safe_torque():
     st, sink = run_realtime(0.4, 400, stall=(0.1005, 0.1505))
     stamps = np.array([s[0] for s in sink.states])
@@ -445,7 +468,11 @@ def test_realtime_plant_stall_is_caught_up_period_by_period_on_the_safe_torque()
     stall = sink.last("stall")
     assert stall["cause"] == "plant" and 45 <= stall["periods"] <= 52
     st.abort(100.5)
-    assert sink.last("finished")["missed_periods"] >= 45
+    fin = sink.last("finished")
+    assert fin["missed_periods"] >= 45
+    # where: the one tick after the stall, at about 0.10 s of the run, caught up all it missed
+    assert len(fin["late_ticks"]) == 1 and fin["late_ticks"][0][1] == fin["missed_periods"], fin["late_ticks"]
+    assert 0.099 <= fin["late_ticks"][0][0] <= 0.102, fin["late_ticks"]
 
 
 def test_realtime_dead_controller_is_announced_and_resumes():

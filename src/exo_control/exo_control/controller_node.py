@@ -175,6 +175,7 @@ class Controller(Node):
         # the latest state only: after a stall the controller answers the current state, never
         # a backlog of stale ones (the plant would drop them)
         self.decoder = JointStateDecoder()
+        self._warm_answer_path()
         self.create_subscription(JointState, STATE, self.on_state_message, CONTROL_QOS, raw=True)
         self.get_logger().info(f"law {self.law_name}, model {self.model.subject.name}, reference "
                                f"{self.mode.value}, commands on {commands_topic(name)}")
@@ -191,6 +192,19 @@ class Controller(Node):
             msg = self.rt_report.message()
             if msg:
                 self.get_logger().warning(msg)
+
+    def _warm_answer_path(self) -> None:
+        """Every step of answering a state that has no effect, once on zeros, before the node
+        subscribes: decoding a state, picking its joints, encoding a command and building the
+        controller-state message. First calls cost more than later ones (docs/realtime.md), and
+        in a composed real-time process the first answer delays the loop's second period.
+        Publishing, the sensing (its noise draws) and the delay line (its state) are not
+        touched."""
+        z = np.zeros(6)
+        view = self.decoder.decode(JointStateEncoder(JOINT_NAMES).encode(0, z, z, z, ""))
+        self.names.pick_arrays(view.names, view.position, view.velocity)
+        self.encoder.encode(0, (), (), z[self.order], "")
+        self._state_msg(time_msg(0), 0.0, (z, z, z), z, z, z, (z, z))
 
     def event(self, kind: str, **data) -> None:
         self.event_pub.publish(String(data=json.dumps({"event": kind, **data})))

@@ -584,6 +584,7 @@ class PlantSimulator(Node):
         """A control-period timer while the stepper paces (real time, or lock-step on the safe torque)."""
         want = self.stepper is not None and self.stepper.needs_pacer
         if want and self.pacer is None:
+            time.sleep(self.stepper.pacer_delay(time.monotonic()))  # real time: ticks on the period boundaries
             self.pacer = self.create_timer(1.0 / self.rate, self.on_pace, clock=self.wall)
         elif not want and self.pacer is not None:
             self.destroy_timer(self.pacer)

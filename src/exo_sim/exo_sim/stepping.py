@@ -71,6 +71,10 @@ SUSTAINED_RATE_SHARE = 0.95
 SUSTAINED_LATE_SHARE = 0.05
 
 
+#: Real time: the first ticks that came late, kept for the ``finished`` event (where in the run).
+LATE_TICKS_KEPT = 64
+
+
 class EndReason(str, enum.Enum):
     """Why a run ended: the ``reason`` of the ``finished`` event (its value, a sentence for people;
     code compares the member)."""
@@ -196,6 +200,7 @@ class Stats:
     ticks: int = 0
     tick_errors_s: list = field(default_factory=list)
     late_periods: int = 0
+    late_ticks: list = field(default_factory=list)  # (t_s of the plant at the tick, periods caught up late)
     stalls: int = 0
     longest_stall_periods: int = 0
     latencies_s: list = field(default_factory=list)
@@ -272,6 +277,16 @@ class Stepper:
         """True while the caller must call :meth:`on_timer` every period (real time, or
         lock-step on the safe torque); otherwise a slow watchdog call (every few 10 ms) does."""
         return not self.finished and (self.s.mode is Mode.REALTIME or self._degraded)
+
+    def pacer_delay(self, now: float) -> float:
+        """Real time: seconds from ``now`` to the next period boundary of the run (epoch + k
+        period), 0 in lock-step. A periodic timer started then ticks on the boundaries, which is
+        where :meth:`on_timer` rounds a tick to (the periods ended by then, to the nearest): half a
+        period of jitter either way is no late period. A timer started at an arbitrary phase near
+        half a period had counted jitter of a few us as periods caught up late."""
+        if self.s.mode is not Mode.REALTIME:
+            return 0.0
+        return (self.epoch_s - now) % self.period_s
 
     def safe_torque(self) -> np.ndarray:
         if self.s.safe_torque is SafeTorque.ZERO:
@@ -511,6 +526,8 @@ class Stepper:
             return
         late = behind > 1
         st.late_periods += behind - 1
+        if late and len(st.late_ticks) < LATE_TICKS_KEPT:
+            st.late_ticks.append((round(self.plant.k * self.period_s, 9), behind - 1))
         for _ in range(behind):
             fresh = self._cmd is not None and self.plant.k - self._cmd_k <= self.max_command_age
             if fresh:
@@ -586,7 +603,8 @@ class Stepper:
         out.update(achieved_rate_hz=achieved,
                    period_error_us_p50=pct(err, 50), period_error_us_p99=pct(err, 99),
                    period_error_us_max=float(err.max()) if err.size else None,
-                   missed_periods=st.late_periods, stalls=st.stalls,
+                   missed_periods=st.late_periods, late_ticks=[list(x) for x in st.late_ticks],
+                   stalls=st.stalls,
                    longest_stall_periods=st.longest_stall_periods,
                    latency_ms_p50=pct(lat, 50), latency_ms_p99=pct(lat, 99),
                    latency_ms_max=float(lat.max()) if lat.size else None,
