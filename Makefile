@@ -8,7 +8,7 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-PKGS   := exo_dynamics exo_human exo_ros_common exo_gait_player exo_control exo_sim exo_study exo_bag exo_analysis exo_bringup
+PKGS   := exo_dynamics exo_ros_common exo_gait_player exo_control exo_human exo_sim exo_study exo_bag exo_analysis exo_bringup
 STAMP  := $(VENV)/.installed
 
 # Every ROS process started from here stays on loopback. Tests give each worker its own

@@ -6,11 +6,12 @@ under ``if TYPE_CHECKING:`` alike, since a lazy or typing-only import is still a
 hides a cycle. ``from pkg import name`` is an edge to ``pkg.name`` when that is a module of ours,
 otherwise to ``pkg`` itself. The implicit import of a parent package's ``__init__`` is not an edge.
 
-The layering (issue #11): exo_dynamics imports nothing of ours; exo_human (the coupled plant,
-issue #23) imports exo_dynamics only; then exo_ros_common <
-exo_gait_player < exo_control < exo_sim < exo_study < exo_bag < exo_analysis < exo_bringup, each importing
-only packages before it, except exo_bag, which may import exo_ros_common and exo_dynamics.errors
-only (a bag tool never depends on the model).
+The layering (issue #11): exo_dynamics imports nothing of ours; then exo_ros_common <
+exo_gait_player < exo_control < exo_human < exo_sim < exo_study < exo_bag < exo_analysis < exo_bringup,
+each importing only packages before it, except exo_human (the coupled plant, issue #23), which may
+import exo_dynamics and exo_control.laws only (its compiled loop calls the registered laws, as
+exo_sim's engine does; no ROS, no gait player), and exo_bag, which may import exo_ros_common and
+exo_dynamics.errors only (a bag tool never depends on the model).
 """
 
 from __future__ import annotations
@@ -20,13 +21,13 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-ORDER = ("exo_dynamics", "exo_human", "exo_ros_common", "exo_gait_player", "exo_control", "exo_sim", "exo_study",
+ORDER = ("exo_dynamics", "exo_ros_common", "exo_gait_player", "exo_control", "exo_human", "exo_sim", "exo_study",
          "exo_bag", "exo_analysis", "exo_bringup")
 
 # Package -> the modules of ours (or whole packages, by package name) it may import.
 ALLOWED: dict[str, tuple[str, ...]] = {p: ORDER[:i] for i, p in enumerate(ORDER)}
 ALLOWED["exo_bag"] = ("exo_ros_common", "exo_dynamics.errors")
-ALLOWED["exo_human"] = ("exo_dynamics",)
+ALLOWED["exo_human"] = ("exo_dynamics", "exo_control.laws")
 
 
 def _module_files() -> dict[str, Path]:

@@ -20,7 +20,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", CONFIG),
     ],
-    install_requires=["setuptools", "numpy", "numba", "PyYAML", "exo_dynamics"],
+    install_requires=["setuptools", "numpy", "numba", "PyYAML", "exo_dynamics", "exo_control"],
     zip_safe=False,
     maintainer="exo-stack maintainers",
     maintainer_email="maintainers@exo-stack.invalid",

@@ -25,9 +25,10 @@ import numpy as np
 from numba.core import caching as _caching
 
 #: The source files of the compiled loop (this module, the laws, the sensing effects, the
-#: engine): a compiled function in any of them is cached under a stamp of all of them.
+#: engine, the coupled plant's kernels, whose loop calls the laws): a compiled function in any of
+#: them is cached under a stamp of all of them.
 LOOP_SOURCES = (("exo_dynamics", "compiled*.py"), ("exo_control", "laws/*.py"), ("exo_control", "sensing.py"),
-                ("exo_sim", "_kernel.py"), ("exo_sim", "disturbances.py"))
+                ("exo_sim", "_kernel.py"), ("exo_sim", "disturbances.py"), ("exo_human", "compiled.py"))
 
 
 def _loop_files() -> tuple[str, ...]:

@@ -15,10 +15,13 @@ on random states to 1e-12 relative, whole closed-loop trials to 1e-9 rad.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
+from exo_control.laws.base import OUT_TAU, U_Q, U_QD, U_QDES, U_SIZE
+from exo_control.laws.registry import dispatch
 from exo_dynamics.compiled import JIT
 
 # layout of the packed constants (4 chains: human_l, human_r, exo_l, exo_r; 3 links each)
@@ -52,8 +55,20 @@ def pack(plant) -> np.ndarray:
     return P
 
 
+# one row's scratch (:func:`scratch`): planes of (4, 3) [chain, link]; the cuff deformations use
+# the first two chains' rows (the sides)
+_S, _C, _W, _RX, _RY, _JX, _JY, _VX, _VY, _PX, _PY, _PVX, _PVY, _TAU, _Q, _DT, _DN, _DDT, _DDN = range(19)
+NW = 19
+
+
 @nb.njit(**JIT)
-def _passive(qh, qk, qa, scale, out, at):
+def scratch():
+    """One row's work space for :func:`_kin` / :func:`_accel` (made once per row, not per call)."""
+    return np.empty((NW, 4, 3))
+
+
+@nb.njit(**JIT)
+def _passive(qh, qk, qa, scale):
     h = (qh + math.pi / 2) * DEG
     k = -qk * DEG
     a = -(qa - math.pi / 2) * DEG
@@ -61,130 +76,127 @@ def _passive(qh, qk, qa, scale, out, at):
     m_k = (math.exp(1.800 - 0.0460 * a - 0.0352 * k + 0.0217 * h)
            - math.exp(-3.971 - 0.0004 * a + 0.0495 * k - 0.0128 * h) - 4.820 + math.exp(2.220 - 0.150 * k))
     m_a = math.exp(2.1016 - 0.0843 * a - 0.0176 * k) - math.exp(-7.9763 + 0.1949 * a + 0.0008 * k) - 1.792
-    out[at] = scale * m_h
-    out[at + 1] = -scale * m_k
-    out[at + 2] = -scale * m_a
+    return scale * m_h, -scale * m_k, -scale * m_a
 
 
 @nb.njit(**JIT)
-def _kin(P, x, s, c, w, Rx, Ry, dt_, dn_, ddt, ddn):
-    """Per row: sin/cos and rates of the absolute angles (4, 3), the cuff points' levers, and the
-    cuff deformations and their rates (2 sides, 3 cuffs)."""
-    jx = np.empty((4, 3))
-    jy = np.empty((4, 3))
-    vx = np.empty((4, 3))
-    vy = np.empty((4, 3))
-    px = np.empty((4, 3))
-    py = np.empty((4, 3))
-    pvx = np.empty((4, 3))
-    pvy = np.empty((4, 3))
+def _kin(P, x, W):
+    """Per row x (24,), into the scratch W: sin/cos and rates of the absolute angles (4, 3), the
+    cuff points' levers, and the cuff deformations and their rates (2 sides, 3 cuffs)."""
     for ch in range(4):
         phi = 0.0
         om = 0.0
         for j in range(3):
             phi += x[3 * ch + j] + P[_OFF + 3 * ch + j]
             om += x[12 + 3 * ch + j]
-            s[ch, j] = math.sin(phi)
-            c[ch, j] = math.cos(phi)
-            w[ch, j] = om
-        jx[ch, 0] = P[_BASE + 2 * ch]
-        jy[ch, 0] = P[_BASE + 2 * ch + 1]
-        vx[ch, 0] = 0.0
-        vy[ch, 0] = 0.0
+            W[_S, ch, j] = math.sin(phi)
+            W[_C, ch, j] = math.cos(phi)
+            W[_W, ch, j] = om
+        W[_JX, ch, 0] = P[_BASE + 2 * ch]
+        W[_JY, ch, 0] = P[_BASE + 2 * ch + 1]
+        W[_VX, ch, 0] = 0.0
+        W[_VY, ch, 0] = 0.0
         for j in range(2):
             a = P[_A + 3 * ch + j]
-            jx[ch, j + 1] = jx[ch, j] + a * c[ch, j]
-            jy[ch, j + 1] = jy[ch, j] + a * s[ch, j]
-            vx[ch, j + 1] = vx[ch, j] - a * w[ch, j] * s[ch, j]
-            vy[ch, j + 1] = vy[ch, j] + a * w[ch, j] * c[ch, j]
+            W[_JX, ch, j + 1] = W[_JX, ch, j] + a * W[_C, ch, j]
+            W[_JY, ch, j + 1] = W[_JY, ch, j] + a * W[_S, ch, j]
+            W[_VX, ch, j + 1] = W[_VX, ch, j] - a * W[_W, ch, j] * W[_S, ch, j]
+            W[_VY, ch, j + 1] = W[_VY, ch, j] + a * W[_W, ch, j] * W[_C, ch, j]
         for j in range(3):
             rx = P[_CUFF + 6 * ch + 2 * j]
             ry = P[_CUFF + 6 * ch + 2 * j + 1]
-            Rx[ch, j] = rx * c[ch, j] - ry * s[ch, j]
-            Ry[ch, j] = rx * s[ch, j] + ry * c[ch, j]
-            px[ch, j] = jx[ch, j] + Rx[ch, j]
-            py[ch, j] = jy[ch, j] + Ry[ch, j]
-            pvx[ch, j] = vx[ch, j] - w[ch, j] * Ry[ch, j]
-            pvy[ch, j] = vy[ch, j] + w[ch, j] * Rx[ch, j]
+            Rx = rx * W[_C, ch, j] - ry * W[_S, ch, j]
+            Ry = rx * W[_S, ch, j] + ry * W[_C, ch, j]
+            W[_RX, ch, j] = Rx
+            W[_RY, ch, j] = Ry
+            W[_PX, ch, j] = W[_JX, ch, j] + Rx
+            W[_PY, ch, j] = W[_JY, ch, j] + Ry
+            W[_PVX, ch, j] = W[_VX, ch, j] - W[_W, ch, j] * Ry
+            W[_PVY, ch, j] = W[_VY, ch, j] + W[_W, ch, j] * Rx
     for sd in range(2):
         for j in range(3):
-            dx = px[2 + sd, j] - px[sd, j]
-            dy = py[2 + sd, j] - py[sd, j]
-            dvx = pvx[2 + sd, j] - pvx[sd, j]
-            dvy = pvy[2 + sd, j] - pvy[sd, j]
-            ux = c[sd, j]
-            uy = s[sd, j]
-            wh = w[sd, j]
+            dx = W[_PX, 2 + sd, j] - W[_PX, sd, j]
+            dy = W[_PY, 2 + sd, j] - W[_PY, sd, j]
+            dvx = W[_PVX, 2 + sd, j] - W[_PVX, sd, j]
+            dvy = W[_PVY, 2 + sd, j] - W[_PVY, sd, j]
+            ux = W[_C, sd, j]
+            uy = W[_S, sd, j]
+            wh = W[_W, sd, j]
             d_t = dx * ux + dy * uy
             d_n = -dx * uy + dy * ux
-            dt_[sd, j] = d_t
-            dn_[sd, j] = d_n
-            ddt[sd, j] = dvx * ux + dvy * uy + wh * d_n
-            ddn[sd, j] = -dvx * uy + dvy * ux - wh * d_t
+            W[_DT, sd, j] = d_t
+            W[_DN, sd, j] = d_n
+            W[_DDT, sd, j] = dvx * ux + dvy * uy + wh * d_n
+            W[_DDN, sd, j] = -dvx * uy + dvy * ux - wh * d_t
 
 
 @nb.njit(**JIT)
-def _accel_row(P, x, tau_exo, need, out):
-    """qdd (12,) [human (6), exo (6)] of one row x (24,) under tau_exo (6,) and the human's own
-    torque need (6,) (already x human_effort)."""
-    s = np.empty((4, 3))
-    c = np.empty((4, 3))
-    w = np.empty((4, 3))
-    Rx = np.empty((4, 3))
-    Ry = np.empty((4, 3))
-    d_t = np.empty((2, 3))
-    d_n = np.empty((2, 3))
-    dd_t = np.empty((2, 3))
-    dd_n = np.empty((2, 3))
-    _kin(P, x, s, c, w, Rx, Ry, d_t, d_n, dd_t, dd_n)
-    tau = np.empty((4, 3))
-    th = np.empty(6)
-    if P[_PASSIVE] > 0:
-        _passive(x[0], x[1], x[2], P[_SCALE], th, 0)
-        _passive(x[3], x[4], x[5], P[_SCALE], th, 3)
-    else:
-        th[:] = 0.0
-    for i in range(6):
-        tau[i // 3, i % 3] = th[i] - P[_DAMP + i] * x[12 + i] + need[i]
-        tau[2 + i // 3, i % 3] = tau_exo[i]
-    Q = np.empty((4, 3))
-    for ch in range(4):
-        for j in range(3):
-            Q[ch, j] = tau[ch, j] - (tau[ch, j + 1] if j < 2 else 0.0)
+def _forces(P, W, F):
+    """F (6, 2) = each cuff's force on the human [tangential, normal], N, from :func:`_kin`'s W."""
     for sd in range(2):
         for j in range(3):
-            f_t = P[_KT + j] * d_t[sd, j] + P[_CT + j] * dd_t[sd, j]
-            f_n = P[_KN + j] * d_n[sd, j] + P[_CN + j] * dd_n[sd, j]
-            ux = c[sd, j]
-            uy = s[sd, j]
+            F[3 * sd + j, 0] = P[_KT + j] * W[_DT, sd, j] + P[_CT + j] * W[_DDT, sd, j]
+            F[3 * sd + j, 1] = P[_KN + j] * W[_DN, sd, j] + P[_CN + j] * W[_DDN, sd, j]
+
+
+@nb.njit(**JIT)
+def _accel(P, x, tau_exo, need, out, W):
+    """qdd (12,) [human (6), exo (6)] of one row x (24,) under tau_exo (6,) and the human's own
+    torque need (6,) (already x human_effort), into ``out``; W: the row's scratch."""
+    _kin(P, x, W)
+    passive = P[_PASSIVE] > 0
+    for sd in range(2):
+        b = 3 * sd
+        if passive:
+            th0, th1, th2 = _passive(x[b], x[b + 1], x[b + 2], P[_SCALE])
+        else:
+            th0, th1, th2 = 0.0, 0.0, 0.0
+        W[_TAU, sd, 0] = th0 - P[_DAMP + b] * x[12 + b] + need[b]
+        W[_TAU, sd, 1] = th1 - P[_DAMP + b + 1] * x[13 + b] + need[b + 1]
+        W[_TAU, sd, 2] = th2 - P[_DAMP + b + 2] * x[14 + b] + need[b + 2]
+        for j in range(3):
+            W[_TAU, 2 + sd, j] = tau_exo[b + j]
+    for ch in range(4):
+        for j in range(3):
+            W[_Q, ch, j] = W[_TAU, ch, j] - (W[_TAU, ch, j + 1] if j < 2 else 0.0)
+    for sd in range(2):
+        for j in range(3):
+            f_t = P[_KT + j] * W[_DT, sd, j] + P[_CT + j] * W[_DDT, sd, j]
+            f_n = P[_KN + j] * W[_DN, sd, j] + P[_CN + j] * W[_DDN, sd, j]
+            ux = W[_C, sd, j]
+            uy = W[_S, sd, j]
             Fx = -(f_t * ux - f_n * uy)
             Fy = -(f_t * uy + f_n * ux)
-            for ch, sign in ((sd, -1.0), (2 + sd, 1.0)):
+            for side in range(2):  # the human chain (-F), then the exoskeleton's (+F)
+                ch = sd + 2 * side
+                sign = -1.0 if side == 0 else 1.0
                 FX = sign * Fx
                 FY = sign * Fy
-                Q[ch, j] += FX * (-Ry[ch, j]) + FY * Rx[ch, j]
+                W[_Q, ch, j] += FX * (-W[_RY, ch, j]) + FY * W[_RX, ch, j]
                 for l in range(j):
-                    Q[ch, l] += P[_A + 3 * ch + l] * (-FX * s[ch, l] + FY * c[ch, l])
-            Q[sd, j] -= f_t * d_n[sd, j] - f_n * d_t[sd, j]
+                    W[_Q, ch, l] += P[_A + 3 * ch + l] * (-FX * W[_S, ch, l] + FY * W[_C, ch, l])
+            W[_Q, sd, j] -= f_t * W[_DN, sd, j] - f_n * W[_DT, sd, j]
     g = P[_G]
     for ch in range(4):
         for j in range(3):
-            Q[ch, j] -= P[_E + 3 * ch + j] * (g * c[ch, j])
+            W[_Q, ch, j] -= P[_E + 3 * ch + j] * (g * W[_C, ch, j])
         b = _D + 9 * ch
         D00, D11, D22 = P[b], P[b + 4], P[b + 8]
         D01, D02, D12 = P[b + 1], P[b + 2], P[b + 5]
-        s12 = s[ch, 0] * c[ch, 1] - c[ch, 0] * s[ch, 1]
-        s13 = s[ch, 0] * c[ch, 2] - c[ch, 0] * s[ch, 2]
-        s23 = s[ch, 1] * c[ch, 2] - c[ch, 1] * s[ch, 2]
-        c12 = c[ch, 0] * c[ch, 1] + s[ch, 0] * s[ch, 1]
-        c13 = c[ch, 0] * c[ch, 2] + s[ch, 0] * s[ch, 2]
-        c23 = c[ch, 1] * c[ch, 2] + s[ch, 1] * s[ch, 2]
-        w1 = w[ch, 0] ** 2
-        w2 = w[ch, 1] ** 2
-        w3 = w[ch, 2] ** 2
-        r1 = Q[ch, 0] - (D01 * s12 * w2 + D02 * s13 * w3)
-        r2 = Q[ch, 1] - (-D01 * s12 * w1 + D12 * s23 * w3)
-        r3 = Q[ch, 2] - (-D02 * s13 * w1 - D12 * s23 * w2)
+        s0, s1, s2 = W[_S, ch, 0], W[_S, ch, 1], W[_S, ch, 2]
+        c0, c1, c2 = W[_C, ch, 0], W[_C, ch, 1], W[_C, ch, 2]
+        s12 = s0 * c1 - c0 * s1
+        s13 = s0 * c2 - c0 * s2
+        s23 = s1 * c2 - c1 * s2
+        c12 = c0 * c1 + s0 * s1
+        c13 = c0 * c2 + s0 * s2
+        c23 = c1 * c2 + s1 * s2
+        w1 = W[_W, ch, 0] ** 2
+        w2 = W[_W, ch, 1] ** 2
+        w3 = W[_W, ch, 2] ** 2
+        r1 = W[_Q, ch, 0] - (D01 * s12 * w2 + D02 * s13 * w3)
+        r2 = W[_Q, ch, 1] - (-D01 * s12 * w1 + D12 * s23 * w3)
+        r3 = W[_Q, ch, 2] - (-D02 * s13 * w1 - D12 * s23 * w2)
         m12 = D01 * c12
         m13 = D02 * c13
         m23 = D12 * c23
@@ -207,28 +219,40 @@ def _accel_row(P, x, tau_exo, need, out):
 @nb.njit(**JIT)
 def accelerations_rows(P, X, TAU, NEED, OUT):
     """OUT (N, 12) = the accelerations of every row of X (N, 24) under TAU (N, 6), NEED (6,)."""
+    W = scratch()
     for r in range(X.shape[0]):
-        _accel_row(P, X[r], TAU[r], NEED, OUT[r])
+        _accel(P, X[r], TAU[r], NEED, OUT[r], W)
 
 
 @nb.njit(**JIT)
 def cuff_forces_rows(P, X, OUT):
     """OUT (N, 6, 2) = each cuff's force on the human [tangential, normal], N (CUFF_NAMES order)."""
-    s = np.empty((4, 3))
-    c = np.empty((4, 3))
-    w = np.empty((4, 3))
-    Rx = np.empty((4, 3))
-    Ry = np.empty((4, 3))
-    d_t = np.empty((2, 3))
-    d_n = np.empty((2, 3))
-    dd_t = np.empty((2, 3))
-    dd_n = np.empty((2, 3))
+    W = scratch()
     for r in range(X.shape[0]):
-        _kin(P, X[r], s, c, w, Rx, Ry, d_t, d_n, dd_t, dd_n)
-        for sd in range(2):
-            for j in range(3):
-                OUT[r, 3 * sd + j, 0] = P[_KT + j] * d_t[sd, j] + P[_CT + j] * dd_t[sd, j]
-                OUT[r, 3 * sd + j, 1] = P[_KN + j] * d_n[sd, j] + P[_CN + j] * dd_n[sd, j]
+        _kin(P, X[r], W)
+        _forces(P, W, OUT[r])
+
+
+@nb.njit(**JIT)
+def _rk4_step(P, x, tau, h, need, K, acc, W):
+    """One classical RK4 step of h of the row x (24,) in place, under the held tau (6,); need
+    (3, 6) the human's own torque at the stage times t, t + h/2, t + h; K (5, 24) stage scratch
+    (k1..k4, the stage state), acc (12,). The numpy loop's order of operations."""
+    y = K[4]
+    for st in range(4):
+        src = x if st == 0 else y
+        _accel(P, src, tau, need[(st + 1) // 2], acc, W)
+        k = K[st]
+        for m in range(12):
+            k[m] = src[12 + m]
+            k[12 + m] = acc[m]
+        if st < 3:
+            wh = 0.5 * h if st < 2 else h
+            for m in range(24):
+                y[m] = x[m] + wh * k[m]
+    h6 = h / 6
+    for m in range(24):
+        x[m] = x[m] + h6 * (K[0, m] + 2 * K[1, m] + 2 * K[2, m] + K[3, m])
 
 
 @nb.njit(**JIT)
@@ -236,44 +260,158 @@ def rk4_period(P, X, TAU, h, sub, NEED, ALIVE, XN):
     """``sub`` classical RK4 steps of h on every row of X (N, 24) under the held TAU (N, 6): XN.
     NEED (sub, 3, 6): the human's own torque at each step's stage times t, t + h/2, t + h. Rows
     not ALIVE stay where they are."""
-    n = X.shape[0]
-    k1 = np.empty(24)
-    k2 = np.empty(24)
-    k3 = np.empty(24)
-    k4 = np.empty(24)
-    y = np.empty(24)
+    K = np.empty((5, 24))
     acc = np.empty(12)
-    for r in range(n):
-        x = X[r].copy()
+    W = scratch()
+    for r in range(X.shape[0]):
+        for m in range(24):
+            XN[r, m] = X[r, m]
         if not ALIVE[r]:
-            XN[r] = x
             continue
         for i in range(sub):
-            _accel_row(P, x, TAU[r], NEED[i, 0], acc)
-            for m in range(12):
-                k1[m] = x[12 + m]
-                k1[12 + m] = acc[m]
+            _rk4_step(P, XN[r], TAU[r], h, NEED[i], K, acc, W)
+
+
+# ------------------------------------------------------------------------ the whole loop
+class Plan(NamedTuple):
+    """How :func:`run_rows` runs the loop: RK4 step ``h`` s, ``sub`` steps per control period,
+    ``per_out`` periods per output sample, ``k_samples`` samples; the law's state step ``law_dt``
+    (the control period), s; the divergence thresholds ``err_max`` rad, ``rate_max`` rad/s."""
+
+    h: float
+    sub: int
+    per_out: int
+    k_samples: int
+    law_dt: float
+    err_max: float
+    rate_max: float
+
+
+class Law(NamedTuple):
+    """The registered law ``code`` (:data:`exo_control.laws.registry.LAWS`), its parameter rows
+    ``params`` (N, P) and initial states ``x0`` (N, S)."""
+
+    code: int
+    params: np.ndarray
+    x0: np.ndarray
+
+
+class Tables(NamedTuple):
+    """What depends on time only, on the loop's grid: ``ctrl`` (U + 1, R, 18) the reference's
+    q_d, qd_d, qdd_d at each control update t = u sub h (R columns, ``ctrl_row`` (N,) each row's),
+    ``need`` (S, 3, 6) the human's own torque (x human_effort) at each RK4 step's stage times."""
+
+    ctrl: np.ndarray
+    ctrl_row: np.ndarray
+    need: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """Written (prefilled with NaN): (N, K, 6) ``q_exo``, ``qd_exo``, ``q_human``, ``qd_human``,
+    ``tau``, ``q_d``, ``qd_d``; ``cuff`` (N, K, 6, 2); ``rms``, ``peak`` (N, 6, 2) over every
+    control period (rows that never diverge); ``diverged_at`` (N,) s."""
+
+    q_exo: np.ndarray
+    qd_exo: np.ndarray
+    q_human: np.ndarray
+    qd_human: np.ndarray
+    tau: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    cuff: np.ndarray
+    rms: np.ndarray
+    peak: np.ndarray
+    diverged_at: np.ndarray
+
+
+@nb.njit(parallel=True, **JIT)
+def run_rows(plan, P, X0, law, tabs, out):
+    """The closed loop of :func:`exo_human.trial.simulate_coupled` on every row of X0 (N, 24)
+    (the rows spread over the threads)."""
+    for r in nb.prange(X0.shape[0]):
+        _run_row(r, plan, P, X0, law, tabs, out)
+
+
+@nb.njit(**JIT)
+def _run_row(r, plan, P, X0, law, tabs, out):
+    """One row, in the numpy loop's order: per control period the law on the encoders (its state
+    advanced once), the cuff forces and their metrics, the record at a sample, ``sub`` RK4 steps
+    under the held torque, the divergence check (frozen: the row stops, its record NaN on)."""
+    x = X0[r].copy()
+    K = np.empty((5, 24))
+    acc = np.empty(12)
+    W = scratch()
+    F = np.empty((6, 2))
+    sq = np.zeros((6, 2))
+    pk = np.zeros((6, 2))
+    u_in = np.zeros(U_SIZE)
+    lout = np.zeros((4, 6))
+    lx = law.x0[r].copy()
+    lxn = law.x0[r].copy()
+    lp = law.params[r]
+    tau = np.zeros(6)
+    cr = tabs.ctrl_row[r]
+    h = plan.h
+    step = 0
+    u = 0
+    periods = 0
+    for k in range(plan.k_samples):
+        for c in range(plan.per_out):
+            ref = tabs.ctrl[u, cr]
+            for j in range(6):
+                u_in[U_Q + j] = x[6 + j]
+                u_in[U_QD + j] = x[18 + j]
+            for j in range(18):
+                u_in[U_QDES + j] = ref[j]
+            dispatch(law.code, lp, lx, step * h, plan.law_dt, u_in, False, lout, lxn)
+            for i in range(lx.shape[0]):
+                lx[i] = lxn[i]
+            for j in range(6):
+                tau[j] = lout[OUT_TAU, j]
+            _kin(P, x, W)
+            _forces(P, W, F)
+            for i in range(6):
+                for m in range(2):
+                    f = F[i, m]
+                    sq[i, m] += f * f
+                    pk[i, m] = max(pk[i, m], abs(f))
+            periods += 1
+            if c == 0:
+                for j in range(6):
+                    out.q_exo[r, k, j] = x[6 + j]
+                    out.qd_exo[r, k, j] = x[18 + j]
+                    out.q_human[r, k, j] = x[j]
+                    out.qd_human[r, k, j] = x[12 + j]
+                    out.tau[r, k, j] = tau[j]
+                    out.q_d[r, k, j] = ref[j]
+                    out.qd_d[r, k, j] = ref[6 + j]
+                for i in range(6):
+                    out.cuff[r, k, i, 0] = F[i, 0]
+                    out.cuff[r, k, i, 1] = F[i, 1]
+                if k == plan.k_samples - 1:
+                    break
+            for i in range(plan.sub):
+                _rk4_step(P, x, tau, h, tabs.need[step], K, acc, W)
+                step += 1
+            u += 1
+            q_d = tabs.ctrl[u, cr]
+            bad = False
+            e = 0.0
+            rate = 0.0
             for m in range(24):
-                y[m] = x[m] + 0.5 * h * k1[m]
-            _accel_row(P, y, TAU[r], NEED[i, 1], acc)
+                if not math.isfinite(x[m]):
+                    bad = True
+            for j in range(6):
+                e = max(e, abs(q_d[j] - x[6 + j]), abs(q_d[j] - x[j]))
             for m in range(12):
-                k2[m] = y[12 + m]
-                k2[12 + m] = acc[m]
-            for m in range(24):
-                y[m] = x[m] + 0.5 * h * k2[m]
-            _accel_row(P, y, TAU[r], NEED[i, 1], acc)
-            for m in range(12):
-                k3[m] = y[12 + m]
-                k3[12 + m] = acc[m]
-            for m in range(24):
-                y[m] = x[m] + h * k3[m]
-            _accel_row(P, y, TAU[r], NEED[i, 2], acc)
-            for m in range(12):
-                k4[m] = y[12 + m]
-                k4[12 + m] = acc[m]
-            for m in range(24):
-                x[m] = x[m] + h / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + k4[m])
-        XN[r] = x
+                rate = max(rate, abs(x[12 + m]))
+            if bad or not (e <= plan.err_max and rate <= plan.rate_max):
+                out.diverged_at[r] = step * h   # frozen: the record stays NaN from here on
+                return
+    for i in range(6):
+        for m in range(2):
+            out.rms[r, i, m] = math.sqrt(sq[i, m] / max(periods, 1))
+            out.peak[r, i, m] = pk[i, m]
 
 
 class CompiledCoupled:
@@ -295,6 +433,22 @@ class CompiledCoupled:
         if self.effort <= 0:
             return np.zeros(6)
         return self.effort * self.plant.human_need(t, 1)[0]
+
+    def need_table(self, steps: int, h: float) -> np.ndarray:
+        """human_effort x the human's need at the stage times t, t + h/2, t + h of RK4 steps
+        t = i h, i = 0 .. steps - 1: (steps, 3, 6) N m (zeros for a passive wearer). The same
+        times, and numbers, as :meth:`need` at each stage; the reference is evaluated once per
+        distinct time and the inverse dynamics in one vectorised call."""
+        out = np.zeros((max(steps, 1), 3, 6))
+        if self.effort <= 0 or steps <= 0:
+            return out
+        t0 = np.arange(steps) * h
+        times = np.stack([t0, t0 + 0.5 * h, t0 + h], axis=1)         # (steps, 3), the loop's own floats
+        uniq, inverse = np.unique(times.reshape(-1), return_inverse=True)
+        vals = [self.plant.reference(float(t)) for t in uniq]
+        q, qd, qdd = (np.stack([np.broadcast_to(np.asarray(v[i], float), (6,)) for v in vals]) for i in range(3))
+        need = self.effort * self.plant.human_need_along(q, qd, qdd)
+        return np.ascontiguousarray(need[inverse.reshape(-1)].reshape(steps, 3, 6))
 
     def accelerations(self, x, tau_exo, t: float = 0.0) -> np.ndarray:
         X = np.ascontiguousarray(self.plant.check_state(x), dtype=float)

@@ -346,6 +346,13 @@ class CoupledPlant:
         if self.reference is None:
             raise ParameterError("reference: expected the gait the human follows, got None")
         q_d, qd_d, qdd_d = (np.broadcast_to(np.asarray(v, float), (n, 6)) for v in self.reference(t))
+        return self.human_need_along(q_d, qd_d, qdd_d)
+
+    def human_need_along(self, q_d, qd_d, qdd_d) -> np.ndarray:
+        """:meth:`human_need` from the reference's values, row by row: q_d, qd_d, qdd_d (n, 6)
+        (rad, rad/s, rad/s^2) -> (n, 6) N m (rows may be different times: the compiled loop
+        tabulates the need at every RK4 stage time in one call)."""
+        n = q_d.shape[0]
         th = q_d.reshape(n, 2, 3)
         thd = qd_d.reshape(n, 2, 3)
         thdd = qdd_d.reshape(n, 2, 3)

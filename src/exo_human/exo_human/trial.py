@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from exo_control.laws.base import ControlLaw
 from exo_dynamics.errors import ParameterError, ShapeError
 from exo_dynamics.joints import JOINT_NAMES, clinical_rate_to_model, model_rate_to_clinical_deg
 from exo_dynamics.legs import joint_rows
@@ -238,12 +239,27 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
         q_d, qd_d, qdd_d = reference(t)
         return joint_rows(q_d, n, "q_d"), joint_rows(qd_d, n, "qd_d"), joint_rows(qdd_d, n, "qdd_d")
 
+    registered = isinstance(law, ControlLaw)
+    if settings.engine == "compiled" and registered:  # the whole loop in one compiled kernel
+        return _simulate_kernel(plant, law, reference, x, n, sub, h, rate, per_out, k_samples, t_out, settings)
+
     def f(t, x, tau):
         acc = plant.accelerations(x, tau, t)
         return np.concatenate([x[:, 12:], acc], axis=1)
 
+    law_state = law.initial_state(n) if registered else None
+
+    def command(t, q, qd, q_d, qd_d, qdd_d):
+        """The law at the update t; a registered law's state advances once per update."""
+        nonlocal law_state
+        if not registered:
+            return law(q, qd, q_d, qd_d, qdd_d)
+        res = law.torque(law_state, t, q, qd, q_d, qd_d, qdd_d, dt=period, parts=False)
+        law_state = res.state
+        return res.tau
+
     fast = None
-    if settings.engine == "compiled":
+    if settings.engine == "compiled":  # a plain callable: the law from Python, each period compiled
         from .compiled import CompiledCoupled
 
         fast = CompiledCoupled(plant)
@@ -256,7 +272,7 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
                 break
             for c in range(per_out):
                 q_d, qd_d, qdd_d = ref(t)
-                tau = np.where(alive[:, None], law(x[:, 6:12], x[:, 18:24], q_d, qd_d, qdd_d), 0.0)
+                tau = np.where(alive[:, None], command(t, x[:, 6:12], x[:, 18:24], q_d, qd_d, qdd_d), 0.0)
                 forces = forces_of(x)
                 live = alive[:, None, None]
                 sq += np.where(live, forces ** 2, 0.0)
@@ -301,6 +317,64 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
                          diverged_at_s=diverged_at,
                          info={"rk4_step_s": h, "substeps": sub, "max_rate_per_s": rate, "rk4_steps": step,
                                "control_periods": periods, "settings": settings}, **out)
+
+
+def _control_table(reference, times: np.ndarray, n: int):
+    """The controller's reference at ``times`` (the control updates): table (T, R, 18) [q_d,
+    qd_d, qdd_d] and each row's column (N,) int64; R = 1 when the reference gives one (6,) gait
+    for every row, else N (the idea of :func:`exo_sim.fast._reference_table`, for the callable
+    :func:`simulate_coupled` takes)."""
+    names = ("q_d", "qd_d", "qdd_d")
+    shared = all(np.shape(v) == (6,) for v in reference(float(times[0])))
+    tab = np.empty((len(times), 1 if shared else n, 18))
+    for i, t in enumerate(times):
+        for j, v in enumerate(reference(float(t))):
+            if shared:
+                a = np.asarray(v, dtype=float)
+                if a.shape != (6,):
+                    raise ShapeError(f"{names[j]}: expected shape (6,) at every time (as at t = 0), got "
+                                     f"{a.shape} at t = {float(t):g} s")
+                tab[i, 0, 6 * j:6 * j + 6] = a
+            else:
+                tab[i, :, 6 * j:6 * j + 6] = joint_rows(v, n, names[j])
+    index = np.zeros(n, dtype=np.int64) if shared else np.arange(n, dtype=np.int64)
+    return tab, index
+
+
+def _simulate_kernel(plant, law, reference, x, n, sub, h, rate, per_out, k_samples, t_out, settings) -> CoupledResult:
+    """:func:`simulate_coupled` with the whole loop compiled (:func:`exo_human.compiled.run_rows`):
+    the tables of everything that depends on time only (the controller's reference at each
+    control update, the human's own torque at each RK4 stage), then one kernel call over the rows."""
+    from .compiled import CompiledCoupled, Law, Outputs, Plan, Tables, run_rows
+
+    fast = CompiledCoupled(plant)
+    periods = (k_samples - 1) * per_out
+    steps = periods * sub
+    ctrl, ctrl_row = _control_table(reference, (np.arange(periods + 1) * sub) * h, n)
+    need = fast.need_table(steps, h)
+    x0 = np.array(np.broadcast_to(law.initial_state(n), (n, law.state_size)), dtype=float)  # writable
+    keys = ("q_exo", "qd_exo", "q_human", "qd_human", "tau", "q_d", "qd_d")
+    out = {k: np.full((n, k_samples, 6), np.nan) for k in keys}
+    cuff = np.full((n, k_samples, 6, 2), np.nan)
+    rms = np.full((n, 6, 2), np.nan)
+    peak = np.full((n, 6, 2), np.nan)
+    diverged_at = np.full(n, np.nan)
+    run_rows(Plan(float(h), int(sub), int(per_out), int(k_samples), 1.0 / settings.control_rate_hz,
+                  float(settings.divergence_error_rad), float(settings.divergence_rate_rad_s)),
+             fast.P, np.ascontiguousarray(x, dtype=float),
+             Law(int(law.code), np.ascontiguousarray(law.params(n)), x0),
+             Tables(np.ascontiguousarray(ctrl), ctrl_row, need),
+             Outputs(*(out[k] for k in keys), cuff, rms, peak, diverged_at))
+    diverged = np.isfinite(diverged_at)
+    done = periods + 1
+    if diverged.all():  # the numpy loop stops after the sample period in which the last row diverged
+        last = int(round(np.max(diverged_at) / h)) // sub      # periods run up to it
+        done = min(((last - 1) // per_out + 1) * per_out, periods + 1)
+        steps = done * sub
+    return CoupledResult(t=t_out, cuff_force=cuff, cuff_rms=rms, cuff_peak=peak, diverged=diverged,
+                         diverged_at_s=diverged_at,
+                         info={"rk4_step_s": h, "substeps": sub, "max_rate_per_s": rate, "rk4_steps": steps,
+                               "control_periods": done, "settings": settings}, **out)
 
 
 def interaction_metrics(result: CoupledResult) -> InteractionMetrics:
