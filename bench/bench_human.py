@@ -82,6 +82,8 @@ def accuracy_table(quick: bool) -> str:
 
 
 def throughput(rows: int) -> str:
+    from dataclasses import replace
+
     from exo_sim.fast import simulate_compiled
     from exo_human import CoupledSettings
 
@@ -91,18 +93,25 @@ def throughput(rows: int) -> str:
     qa0 = q0 + clinical_rate_to_model(offsets)
     qda0 = np.broadcast_to(qd0, qa0.shape)
     plant = CoupledPlant(SUBJECT, HumanParams.load())
+    wearer = CoupledPlant(SUBJECT, replace(HumanParams.load(), human_effort=0.5), reference=REF.evaluate)
+    plain = (lambda *a: law(*a))   # a plain callable: the compiled engine's per-period path
+    compiled = CoupledSettings(engine="compiled")
     # compile / load the kernels outside the timing
     simulate_compiled(MODEL.leg_dynamics(), law, REF.evaluate, qa0[:1], qda0[:1], 0.02, SimSettings())
-    run_trials(plant, law, REF, offsets[:1], duration=0.02, settings=CoupledSettings(engine="compiled"))
+    run_trials(plant, law, REF, offsets[:1], duration=0.02, settings=compiled)
+    run_trials(plant, plain, REF, offsets[:1], duration=0.02, settings=compiled)
     res = {}
-    for rep in range(2):  # interleaved, best of two
+    for rep in range(9):  # interleaved, best of nine (a compiled run takes tens of ms: a loaded machine)
         for key, fn in (
                 ("rigid", lambda: simulate(MODEL.leg_dynamics(), law, REF.evaluate, qa0, qda0, REF.period, SimSettings())),
                 ("rigid_compiled", lambda: simulate_compiled(MODEL.leg_dynamics(), law, REF.evaluate, qa0, qda0,
                                                              REF.period, SimSettings())),
                 ("coupled", lambda: run_trials(plant, law, REF, offsets)),
-                ("coupled_compiled", lambda: run_trials(plant, law, REF, offsets,
-                                                        settings=CoupledSettings(engine="compiled")))):
+                ("coupled_compiled", lambda: run_trials(plant, law, REF, offsets, settings=compiled)),
+                ("coupled_compiled_effort", lambda: run_trials(wearer, law, REF, offsets, settings=compiled)),
+                ("coupled_periods", lambda: run_trials(plant, plain, REF, offsets, settings=compiled))):
+            if rep > 1 and key in ("rigid", "coupled"):  # the slow numpy paths: best of two
+                continue
             t0 = time.perf_counter()
             out = fn()
             res.setdefault(key, []).append(time.perf_counter() - t0)
@@ -114,10 +123,15 @@ def throughput(rows: int) -> str:
             f"| --- | --- |\n| rigid, numpy path (exo_sim.simulate, RK4 1 ms) | {v['rigid']:.2f} |\n"
             f"| rigid, compiled path (exo_sim.fast.simulate_compiled) | {v['rigid_compiled']:.2f} |\n"
             f"| coupled, numpy path (exo_human, default cuffs, {sub} RK4 sub-step(s) per ms) | {v['coupled']:.2f} |\n"
-            f"| coupled, compiled path (exo_human.compiled; the law still called from Python each period) | "
+            f"| coupled, compiled path (exo_human.compiled.run_rows: the whole loop, the registered law inside) | "
             f"{v['coupled_compiled']:.2f} |\n"
+            f"| coupled, compiled path, human_effort 0.5 (the wearer's torque tabulated at every RK4 stage) | "
+            f"{v['coupled_compiled_effort']:.2f} |\n"
+            f"| coupled, compiled per-period path (a plain callable law, called from Python each period) | "
+            f"{v['coupled_periods']:.2f} |\n"
             f"| **ratio coupled / rigid, numpy paths** | **{v['coupled'] / v['rigid']:.2f}** (issue target >= 0.25) |\n"
-            f"| **ratio coupled / rigid, compiled paths** | **{v['coupled_compiled'] / v['rigid_compiled']:.2f}** |\n"
+            f"| **ratio coupled / rigid, compiled paths** | **{v['coupled_compiled'] / v['rigid_compiled']:.2f}** "
+            f"(issue target >= 0.25) |\n"
             f"| coupled compiled / coupled numpy | {v['coupled_compiled'] / v['coupled']:.1f} |")
 
 

@@ -1,6 +1,6 @@
 """Compile (or load from numba's disk cache) every compiled function of the loop once, before the
 test suite starts: the engine's kernel, the registered laws' dispatch, the plant's step and the
-coupled plant's kernels.
+coupled plant's kernels (its whole-loop one included).
 
 Why: the first compile after a fresh clone or an edit of a loop source takes minutes on a loaded
 2-core machine; done here, it is never charged to a test that starts node processes and waits for
@@ -47,6 +47,10 @@ def main() -> int:
     from exo_sim.coupled_plant import coupled_plant_of, warm_up_coupled
 
     warm_up_coupled(coupled_plant_of(model, "", ref.evaluate))  # the coupled plant's kernels (issue #23)
+    from exo_human import CoupledPlant, CoupledSettings, HumanParams, run_trials
+
+    run_trials(CoupledPlant(model.subject, HumanParams.load()), law, ref, np.zeros((1, 6)), duration=0.02,
+               settings=CoupledSettings(engine="compiled"))   # the coupled whole-loop kernel
     print(f"warm_numba: {len(LAWS)} registered laws, the engine, the plant's step and the coupled plant ready in "
           f"{time.perf_counter() - t0:.1f} s")
     return 0

@@ -1,15 +1,25 @@
 """The coupled plant's compiled path (numba): the same arithmetic as
 :meth:`exo_human.CoupledPlant.accelerations` and :meth:`~exo_human.CoupledPlant.cuff_forces`,
-row by row in scalar loops, and whole control periods of RK4 sub-steps in one call.
+row by row in scalar loops; whole control periods of RK4 sub-steps in one call
+(:func:`rk4_period`, the plant node's stepped plant); and the whole closed loop of
+:func:`exo_human.trial.simulate_coupled` (:func:`run_rows`).
 
 :func:`pack` flattens one :class:`~exo_human.CoupledPlant`'s constants into a float vector
-(layout in :func:`pack`); :func:`accelerations_rows`, :func:`cuff_forces_rows` and
-:func:`rk4_period` take it. The human's own effort (``human_effort`` x
+(layout in :func:`pack`); every kernel takes it. The human's own effort (``human_effort`` x
 :meth:`~exo_human.CoupledPlant.human_need`, a function of time only, the same for every row) is
-evaluated by the caller at the RK4 stage times and passed in. The pelvis is held.
+evaluated by the caller at the RK4 stage times and passed in. The pelvis is held. The row
+functions work in a scratch made once per row or call (:func:`scratch`), never allocating.
+
+:func:`run_rows` is the coupled counterpart of the rigid engine (:mod:`exo_sim._kernel`): the rows
+spread over the threads (``prange``); per control period the registered law
+(:func:`exo_control.laws.registry.dispatch`: a law's code, parameter rows and state, its state
+advanced once per update), the cuff forces and their metrics, the 100 Hz record, the RK4 sub-steps
+and the divergence freeze, in the numpy loop's order of operations; the controller's reference and
+the wearer's torque come from tables on the loop's time grid. Its cache is stamped with the laws'
+sources (:data:`exo_dynamics.compiled.LOOP_SOURCES` lists this file).
 
 Tested against the numpy path (``test/test_human_compiled.py``): accelerations and cuff forces
-on random states to 1e-12 relative, whole closed-loop trials to 1e-9 rad.
+on random states to 1e-12 relative, whole closed-loop trials to 1e-9 rad, cuff metrics to 1e-8 N.
 """
 
 from __future__ import annotations
@@ -445,9 +455,11 @@ class CompiledCoupled:
         t0 = np.arange(steps) * h
         times = np.stack([t0, t0 + 0.5 * h, t0 + h], axis=1)         # (steps, 3), the loop's own floats
         uniq, inverse = np.unique(times.reshape(-1), return_inverse=True)
-        vals = [self.plant.reference(float(t)) for t in uniq]
-        q, qd, qdd = (np.stack([np.broadcast_to(np.asarray(v[i], float), (6,)) for v in vals]) for i in range(3))
-        need = self.effort * self.plant.human_need_along(q, qd, qdd)
+        ref = np.empty((3, len(uniq), 6))
+        for i, t in enumerate(uniq):
+            for j, v in enumerate(self.plant.reference(float(t))):
+                ref[j, i] = v   # (6,): the one gait the wearer follows, as human_need takes it
+        need = self.effort * self.plant.human_need_along(ref[0], ref[1], ref[2])
         return np.ascontiguousarray(need[inverse.reshape(-1)].reshape(steps, 3, 6))
 
     def accelerations(self, x, tau_exo, t: float = 0.0) -> np.ndarray:

@@ -1,8 +1,8 @@
 """Closed-loop trials on the coupled plant, offline, and their interaction metrics.
 
 The loop is the rigid plant's sampled loop (:mod:`exo_sim.simulate`, ``sampled`` mode): the law
-sees the **exoskeleton's encoders** at the start of each control period (1 kHz by default) and
-its torque is held over the period; the plant advances with fixed-step classical RK4 sub-steps.
+sees the **exoskeleton's encoders** at the start of each control period (1 kHz by default), its
+state (if any) advances once per period, and its torque is held over the period; the plant advances with fixed-step classical RK4 sub-steps.
 The stiff cuffs set the step: h = ``step_ratio`` / ``CoupledPlant.max_rate()`` (the largest
 |eigenvalue| of the linearised free dynamics), rounded down to a whole number of sub-steps per
 control period; the default ratio was chosen from the measured accuracy/cost table in
@@ -53,8 +53,10 @@ class CoupledSettings:
         whose state is not finite, is frozen and marked diverged.
     engine : {"numpy", "compiled"}
         ``numpy`` (the reference path: :meth:`CoupledPlant.accelerations`) or ``compiled``
-        (:mod:`exo_human.compiled`: the same arithmetic in numba, whole periods of RK4 steps per
-        call; tested against numpy).
+        (:mod:`exo_human.compiled`: the same arithmetic in numba; tested against numpy). With a
+        registered law (:class:`exo_control.laws.ControlLaw`) the whole loop runs in one compiled
+        kernel (:func:`exo_human.compiled.run_rows`, the law inside it); a plain callable law is
+        called from Python each period and only the period's RK4 steps are compiled.
     """
 
     control_rate_hz: float = 1000.0
@@ -187,10 +189,11 @@ def simulate_coupled(plant: CoupledPlant, law, reference: ReferenceFn, qa0, qda0
     Parameters
     ----------
     plant : CoupledPlant
-    law : callable
-        ``law(q, qd, q_d, qd_d, qdd_d) -> tau`` on (N, 6) arrays, e.g. an
-        :class:`exo_control.laws.ControlLaw` (its own model: the paper's rigid model); it sees the
-        exoskeleton's encoders.
+    law : ControlLaw or callable
+        A registered :class:`exo_control.laws.ControlLaw` (its own model: the paper's rigid
+        model), whose state advances once per control update (sampled mode, dt = the control
+        period, :mod:`exo_control.laws.base`), or any ``law(q, qd, q_d, qd_d, qdd_d) -> tau`` on
+        (N, 6) arrays, called as given. It sees the exoskeleton's encoders.
     reference : callable
         t -> (q_d, qd_d, qdd_d), each (6,) or (N, 6).
     qa0, qda0 : array_like, (N, 6)

@@ -93,9 +93,12 @@ class Point:
 
 
 class SampledLaw:
-    """A law as the coupled trial calls it (``law(q, qd, q_d, qd_d, qdd_d)``, once per control
-    period), carrying its state between the calls (the adaptive law's estimate): sampled mode,
-    dt = the control period, t = calls x dt (:mod:`exo_control.laws.base`)."""
+    """A law as a plain callable (``law(q, qd, q_d, qd_d, qdd_d)``, once per control period),
+    carrying its state between the calls (the adaptive law's estimate): sampled mode, dt = the
+    control period, t = calls x dt (:mod:`exo_control.laws.base`). The coupled trial carries a
+    registered law's state itself (and the compiled engine runs it inside its kernel), so
+    :func:`run_point` passes the law directly; this wrapper is the Python-side check of that
+    stepping (``test/test_human_compiled.py``)."""
 
     def __init__(self, law, n: int, period_s: float):
         self.law, self.dt = law, float(period_s)
@@ -134,7 +137,7 @@ def run_point(point: Point, trials: int, seed: int, engine: str = "compiled") ->
         params = replace(params, passive_scale=0.0, joint_damping=np.zeros(3))
     plant = CoupledPlant(model.subject, params, reference=ref.evaluate)
     offsets = initial_offsets_deg(seed, 0, trials)
-    law = SampledLaw(make_law(point.law, model, _gains(point.gain_scale)), trials, 1.0 / point.rate_hz)
+    law = make_law(point.law, model, _gains(point.gain_scale))   # its state: carried by the trial
     t0 = time.perf_counter()
     out = run_trials(plant, law, ref, offsets, settings=CoupledSettings(control_rate_hz=point.rate_hz, engine=engine))
     wall = time.perf_counter() - t0
