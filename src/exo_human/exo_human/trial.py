@@ -2,12 +2,13 @@
 
 The loop is the rigid plant's sampled loop (:mod:`exo_sim.simulate`, ``sampled`` mode): the law
 sees the **exoskeleton's encoders** at the start of each control period (1 kHz by default), its
-state (if any) advances once per period, and its torque is held over the period; the plant advances with fixed-step classical RK4 sub-steps.
-The stiff cuffs set the step: h = ``step_ratio`` / ``CoupledPlant.max_rate()`` (the largest
-|eigenvalue| of the linearised free dynamics), rounded down to a whole number of sub-steps per
-control period; the default ratio was chosen from the measured accuracy/cost table in
-``docs/human_in_the_loop.md`` (``bench/bench_human.py``). The human's own effort and its passive
-moments act continuously (evaluated at every RK4 stage).
+state (if any) advances once per period, and its torque is held over the period; the plant
+advances with fixed-step classical RK4 sub-steps. The stiff cuffs set the step: h =
+``step_ratio`` / ``CoupledPlant.max_rate()`` (the largest |eigenvalue| of the linearised free
+dynamics), rounded down to a whole number of sub-steps per control period; the default ratio
+was chosen from the measured accuracy/cost table in ``docs/human_in_the_loop.md``
+(``bench/bench_human.py``). The human's own effort and its passive moments act continuously
+(evaluated at every RK4 stage).
 
 Recorded every ``output_dt`` (0.01 s, the paper's sampling): exoskeleton and human joint states,
 the applied torque, the reference and the cuff forces. The cuff metrics (RMS, peak) are taken
