@@ -27,7 +27,7 @@ def _calls():
                        getaffinity=lambda _pid: {0, 1, 2, 3},
                        setscheduler=lambda tid, pol, prm: log.append(("fifo", tid, prm.sched_priority)),
                        fifo=1, mlockall=lambda flags: log.append(("mlock", flags)) or 0,
-                       threads=lambda: [11, 12, 13])
+                       threads=lambda: [11, 12, 13], dds_threads=lambda: [21, 22])
 
 
 def _measures(settings, system):
@@ -41,10 +41,13 @@ def test_every_measure_applied_to_every_thread():
     report = _measures(RealtimeSettings(cpus=(-1,), fifo_priority=42, mlockall=True, gc=GcMode.FREEZE), system)
     assert [r.outcome for r in report.results] == [Outcome.APPLIED] * 4
     assert ("mlock", rt.MCL_CURRENT | rt.MCL_FUTURE) in log
-    assert [c for c in log if c[0] == "aff"] == [("aff", t, (3,)) for t in (11, 12, 13)]  # -1: the last allowed
-    assert [c for c in log if c[0] == "fifo"] == [("fifo", t, 42) for t in (11, 12, 13)]
+    # the loop's threads pinned (-1: the last allowed CPU), the DDS threads not
+    assert [c for c in log if c[0] == "aff"] == [("aff", t, (3,)) for t in (11, 12, 13)]
+    # the DDS threads one priority below the loop: it preempts them, they preempt the rest
+    assert [c for c in log if c[0] == "fifo"] == [("fifo", t, 42) for t in (11, 12, 13)] + [("fifo", t, 41) for t in (21, 22)]
     assert report.message() is None
-    assert report.to_dict()["sched_fifo"] == {"outcome": "applied", "detail": "priority 42"}
+    assert report.to_dict()["sched_fifo"] == {"outcome": "applied", "detail": "priority 42 (DDS threads 41)"}
+    assert rt.dds_priority(1) == 1 and rt.dds_priority(99) == 98
 
 
 def test_not_permitted_is_one_line_and_never_raises():
@@ -64,7 +67,7 @@ def test_not_permitted_is_one_line_and_never_raises():
 def test_not_available_and_off():
     system = System(setaffinity=None, getaffinity=None, setscheduler=None, fifo=None,
                     mlockall=lambda f: (_ for _ in ()).throw(OSError(errno.ENOSYS, "Function not implemented")),
-                    threads=lambda: [1])
+                    threads=lambda: [1], dds_threads=lambda: [])
     report = _measures(RealtimeSettings(), system)
     assert [r.outcome for r in report.results[:3]] == [Outcome.NOT_AVAILABLE] * 3
     off = _measures(rt.off(), _calls()[1])

@@ -9,10 +9,12 @@ each has a typed outcome: applied, off, not permitted (EPERM: an unprivileged us
 on a desktop), not available (the OS or the Python build lacks it). A measure that cannot apply
 never fails the run: :meth:`RealtimeReport.message` is the one line that says what did not apply.
 
-The process measures act on the main thread and the DDS middleware's threads that exist when they
-are applied (``/proc/self/task``; :func:`_threads` says why not the others); threads the main
-thread creates later inherit its policy and affinity. They are applied once per
-process (:func:`apply_once`): the nodes of a composed process share them.
+The process measures act on the main thread (pinned, at ``rt_fifo_priority``) and on the DDS
+middleware's threads that exist when they are applied (``/proc/self/task``; :func:`_dds_threads`
+says why not the others): those one priority below the loop (:func:`dds_priority`) and never
+pinned, so the loop preempts them and they can run on another CPU meanwhile. Threads the main
+thread creates later inherit its policy and affinity. They are applied once per process
+(:func:`apply_once`): the nodes of a composed process share them.
 
 The GC (:class:`GcGuard`): ``freeze`` moves every object of the start-up into the permanent
 generation (a collection never scans them again); ``freeze_disable`` also disables automatic
@@ -134,31 +136,45 @@ def _denied(exc: OSError) -> bool:
     return exc.errno in (errno.EPERM, errno.EACCES)
 
 
-def _threads() -> list[int]:
-    """Thread ids of this process that the measures move: the main thread (every node callback
-    runs there) and the DDS middleware's threads (``dds.*``: receive, events, watchdog). Threads
-    that the main thread creates later (the executor's) inherit from it. Not the others: a
-    multi-threaded BLAS's workers spin while they wait for work, and under SCHED_FIFO on the
-    pinned CPU they starved the main thread for minutes (measured: a start-up ``lstsq``); nor the
-    Python worker threads a node started (a start-up computation in a pool must not hold the
-    real-time CPU). The calling thread alone where /proc is missing."""
-    pid = os.getpid()
+def _task_comms() -> list[tuple[int, str]] | None:
+    """(thread id, name) of this process's threads (``/proc/self/task``); None where it is missing."""
     try:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
-        return [0]
+        return None
     out = []
     for tid in sorted(tids):
-        if tid == pid:
-            out.append(tid)
-            continue
         try:
-            comm = open(f"/proc/self/task/{tid}/comm").read().strip()
+            out.append((tid, open(f"/proc/self/task/{tid}/comm").read().strip()))
         except OSError:
             continue
-        if comm.startswith("dds."):
-            out.append(tid)
     return out
+
+
+def _main_thread() -> list[int]:
+    """The thread the loop runs in: the main thread (every node callback runs there; threads it
+    creates later inherit its policy and affinity). The calling thread where /proc is missing."""
+    return [os.getpid()] if _task_comms() is not None else [0]
+
+
+def _dds_threads() -> list[int]:
+    """The DDS middleware's threads (``dds.*``: receive, events, watchdog) that exist now.
+
+    Not the other native threads: a multi-threaded BLAS's workers spin while they wait for work,
+    and under SCHED_FIFO on the pinned CPU they starved the main thread for minutes (measured: a
+    start-up ``lstsq``); nor the Python worker threads a node started (a start-up computation in
+    a pool must not hold the real-time CPU)."""
+    comms = _task_comms() or []
+    return [tid for tid, comm in comms if comm.startswith("dds.") and tid != os.getpid()]
+
+
+def dds_priority(fifo_priority: int) -> int:
+    """The SCHED_FIFO priority of the DDS threads for a loop at ``fifo_priority``: one below it
+    (at least 1). At the loop's own priority, a DDS thread busy for a while (discovery, a burst of
+    messages) would hold the loop's CPU until it blocked, as SCHED_FIFO does not share a CPU
+    between equal priorities; one below, the loop preempts it and it still preempts every
+    ordinary process."""
+    return max(1, int(fifo_priority) - 1)
 
 
 @dataclass
@@ -170,7 +186,8 @@ class System:
     setscheduler: Callable[..., None] | None = getattr(os, "sched_setscheduler", None)
     fifo: int | None = getattr(os, "SCHED_FIFO", None)
     mlockall: Callable[[int], int] | None = None   # returns 0 or -1 with errno (libc); None: look it up
-    threads: Callable[[], list[int]] = _threads
+    threads: Callable[[], list[int]] = _main_thread      # the loop's: pinned, at rt_fifo_priority
+    dds_threads: Callable[[], list[int]] = _dds_threads  # never pinned, at dds_priority()
 
     def libc_mlockall(self) -> Callable[[int], int] | None:
         if self.mlockall is not None:
@@ -235,17 +252,19 @@ def _fifo(s: RealtimeSettings, sys_: System) -> MeasureResult:
         return MeasureResult(Measure.FIFO, Outcome.OFF)
     if sys_.setscheduler is None or sys_.fifo is None:
         return MeasureResult(Measure.FIFO, Outcome.NOT_AVAILABLE, "no sched_setscheduler / SCHED_FIFO on this OS")
+    dds = dds_priority(s.fifo_priority)
     try:
-        for tid in sys_.threads():
-            try:
-                sys_.setscheduler(tid, sys_.fifo, os.sched_param(s.fifo_priority))
-            except ProcessLookupError:
-                continue
+        for tids, prio in ((sys_.threads(), s.fifo_priority), (sys_.dds_threads(), dds)):
+            for tid in tids:
+                try:
+                    sys_.setscheduler(tid, sys_.fifo, os.sched_param(prio))
+                except ProcessLookupError:
+                    continue  # a thread that ended meanwhile
     except OSError as exc:
         outcome = Outcome.NOT_PERMITTED if _denied(exc) else Outcome.NOT_AVAILABLE
         return MeasureResult(Measure.FIFO, outcome, f"errno {errno.errorcode.get(exc.errno, exc.errno)}: "
                                                     f"{exc.strerror}")
-    return MeasureResult(Measure.FIFO, Outcome.APPLIED, f"priority {s.fifo_priority}")
+    return MeasureResult(Measure.FIFO, Outcome.APPLIED, f"priority {s.fifo_priority} (DDS threads {dds})")
 
 
 class GcGuard:
