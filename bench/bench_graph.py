@@ -328,7 +328,8 @@ def lockstep(args) -> None:
 #: for the composed process (exo-bringup's default) and the four processes; parameters of the
 #: plant, the controller and the gait player (exo_ros_common.realtime, config/plant.yaml), given
 #: as (plant, controller, player); a process-wide measure is switched off in every node.
-_OFF = {"rt_affinity": False, "rt_fifo_priority": 0, "rt_mlockall": False, "rt_gc": "default"}
+_OFF = {"rt_affinity": False, "rt_fifo_priority": 0, "rt_mlockall": False, "rt_gc": "default",
+        "rt_cpu_latency": False}
 
 
 def _all(**kw) -> tuple[dict, dict, dict]:
@@ -343,12 +344,14 @@ ABLATION = (
     ("composed: no SCHED_FIFO", True, _all(rt_fifo_priority=0)),
     ("composed: no CPU pinning", True, _all(rt_affinity=False)),
     ("composed: no mlockall", True, _all(rt_mlockall=False)),
+    ("composed: no CPU latency request", True, _all(rt_cpu_latency=False)),
     ("composed: gait player on the other CPU", True, ({}, {}, {"rt_cpus": [0]})),
     ("composed: none (as before issue #20)", True, ({**_OFF, "rt_direct": False, "rt_preallocate": False},
                                                     {**_OFF, "rt_preallocate": False}, dict(_OFF))),
     ("separate: all measures", False, ({}, {}, {})),
     ("separate: no SCHED_FIFO", False, _all(rt_fifo_priority=0)),
     ("separate: no CPU pinning", False, _all(rt_affinity=False)),
+    ("separate: no CPU latency request", False, _all(rt_cpu_latency=False)),
     ("separate: plant and controller on their own CPUs", False, ({}, {"rt_cpus": [0]}, {"rt_affinity": False})),
     ("separate: none (as before issue #20)", False, ({**_OFF, "rt_preallocate": False},
                                                      {**_OFF, "rt_preallocate": False}, dict(_OFF))),

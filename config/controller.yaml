@@ -82,5 +82,6 @@ exo_controller:
     rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
     rt_fifo_priority: 0     # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling (opt-in: 50 measured, plant.yaml says why)
     rt_mlockall: true
+    rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default
     rt_preallocate: true    # the command's parts in buffers allocated before the loop

@@ -25,4 +25,5 @@ gait_player:
     rt_fifo_priority: 0     # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling (opt-in: 40, below the
                             # plant's and controller's 50, so the 1 kHz loop never waits for the 100 Hz stream)
     rt_mlockall: true
+    rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default

@@ -65,6 +65,7 @@ plant_simulator:
                             # with its DDS threads on the same pinned CPU stopped for good once in a
                             # clean-clone CI run (test_realtime_losses_are_counted_exactly)
     rt_mlockall: true       # lock the process's memory (no page faults in the loop)
+    rt_cpu_latency: true    # hold /dev/cpu_dma_latency at 0 us: no deep CPU idle (on a VM: no halted vCPU to wake)
     rt_gc: freeze_disable   # garbage collector in the run: freeze_disable | freeze | default
     rt_preallocate: true    # the state's message serialised into a buffer allocated before the loop
     rt_direct: true         # composed with the controller: state -> command by direct call in one callback

@@ -27,19 +27,21 @@ def _calls():
                        getaffinity=lambda _pid: {0, 1, 2, 3},
                        setscheduler=lambda tid, pol, prm: log.append(("fifo", tid, prm.sched_priority)),
                        fifo=1, mlockall=lambda flags: log.append(("mlock", flags)) or 0,
-                       threads=lambda: [11, 12, 13], dds_threads=lambda: [21, 22])
+                       threads=lambda: [11, 12, 13], dds_threads=lambda: [21, 22],
+                       cpu_latency_path=os.devnull)
 
 
 def _measures(settings, system):
     report, guard = rt.apply(settings, system)
     guard.stop()
+    rt.release_cpu_latency()
     return report
 
 
 def test_every_measure_applied_to_every_thread():
     log, system = _calls()
     report = _measures(RealtimeSettings(cpus=(-1,), fifo_priority=42, mlockall=True, gc=GcMode.FREEZE), system)
-    assert [r.outcome for r in report.results] == [Outcome.APPLIED] * 4
+    assert [r.outcome for r in report.results] == [Outcome.APPLIED] * 5
     assert ("mlock", rt.MCL_CURRENT | rt.MCL_FUTURE) in log
     # the loop's threads pinned (-1: the last allowed CPU), the DDS threads not
     assert [c for c in log if c[0] == "aff"] == [("aff", t, (3,)) for t in (11, 12, 13)]
@@ -67,11 +69,38 @@ def test_not_permitted_is_one_line_and_never_raises():
 def test_not_available_and_off():
     system = System(setaffinity=None, getaffinity=None, setscheduler=None, fifo=None,
                     mlockall=lambda f: (_ for _ in ()).throw(OSError(errno.ENOSYS, "Function not implemented")),
-                    threads=lambda: [1], dds_threads=lambda: [])
+                    threads=lambda: [1], dds_threads=lambda: [], cpu_latency_path="/nonexistent/cpu_dma_latency")
     report = _measures(RealtimeSettings(), system)
-    assert [r.outcome for r in report.results[:3]] == [Outcome.NOT_AVAILABLE] * 3
+    assert [r.outcome for r in report.results[:4]] == [Outcome.NOT_AVAILABLE] * 4
     off = _measures(rt.off(), _calls()[1])
-    assert [r.outcome for r in off.results] == [Outcome.OFF] * 4 and off.message() is None
+    assert [r.outcome for r in off.results] == [Outcome.OFF] * 5 and off.message() is None
+
+
+def test_cpu_latency_request_is_written_held_and_released(tmp_path):
+    """The PM QoS request: a 0 (int32) written to the device and the file kept open until
+    release; EACCES (an unprivileged user) is not permitted, one line."""
+    import struct
+
+    dev = tmp_path / "cpu_dma_latency"
+    dev.write_bytes(b"")
+    _, system = _calls()
+    system.cpu_latency_path = str(dev)
+    report, guard = rt.apply(RealtimeSettings(cpus=(), fifo_priority=0, mlockall=False, gc=GcMode.DEFAULT), system)
+    try:
+        assert report.outcome(Measure.CPU_LATENCY) is Outcome.APPLIED
+        assert dev.read_bytes() == struct.pack("i", 0) and len(rt._LATENCY_FD) == 1
+        fd = rt._LATENCY_FD[0]
+        os.fstat(fd)  # open while the run goes
+    finally:
+        guard.stop()
+        rt.release_cpu_latency()
+    assert not rt._LATENCY_FD
+    with pytest.raises(OSError):
+        os.fstat(fd)
+    dev.chmod(0o400)
+    if os.geteuid() != 0:  # root ignores the file mode
+        denied = _measures(RealtimeSettings(cpus=(), fifo_priority=0, mlockall=False, gc=GcMode.DEFAULT), system)
+        assert denied.outcome(Measure.CPU_LATENCY) is Outcome.NOT_PERMITTED
 
 
 def test_a_cpu_index_beyond_the_allowed_ones_is_not_available():

@@ -31,6 +31,7 @@ import enum
 import errno
 import gc
 import os
+import struct
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
@@ -45,6 +46,7 @@ class Measure(enum.Enum):
     MLOCKALL = "mlockall"
     AFFINITY = "affinity"
     FIFO = "sched_fifo"
+    CPU_LATENCY = "cpu_dma_latency"
     GC = "gc"
 
 
@@ -91,6 +93,11 @@ class RealtimeSettings:
         SCHED_FIFO priority, 1-99; 0: no real-time policy.
     mlockall : bool
         Lock the process's memory (current and future pages).
+    cpu_latency : bool
+        Hold a 0 us PM QoS request on ``/dev/cpu_dma_latency`` while the process runs (what
+        ``cyclictest`` does): no CPU enters an idle state that takes time to leave. On a VM
+        the vCPUs then poll instead of halting, so the host does not have to wake a halted vCPU
+        for each period.
     gc : GcMode
     """
 
@@ -98,6 +105,7 @@ class RealtimeSettings:
     fifo_priority: int = 50
     mlockall: bool = True
     gc: GcMode = GcMode.FREEZE_DISABLE
+    cpu_latency: bool = True
 
     def __post_init__(self) -> None:
         if not all(isinstance(c, int) and not isinstance(c, bool) for c in self.cpus):
@@ -110,7 +118,8 @@ class RealtimeSettings:
         """From a node's ``rt_*`` parameters (:data:`PARAMETER_SPECS`)."""
         cpus = tuple(int(c) for c in p["rt_cpus"]) if p.get("rt_affinity", True) else ()
         return cls(cpus=cpus, fifo_priority=int(p["rt_fifo_priority"]),
-                   mlockall=bool(p["rt_mlockall"]), gc=GcMode(p["rt_gc"]))
+                   mlockall=bool(p["rt_mlockall"]), gc=GcMode(p["rt_gc"]),
+                   cpu_latency=bool(p.get("rt_cpu_latency", True)))
 
 
 @dataclass(frozen=True)
@@ -186,6 +195,7 @@ class System:
     setscheduler: Callable[..., None] | None = getattr(os, "sched_setscheduler", None)
     fifo: int | None = getattr(os, "SCHED_FIFO", None)
     mlockall: Callable[[int], int] | None = None   # returns 0 or -1 with errno (libc); None: look it up
+    cpu_latency_path: str = "/dev/cpu_dma_latency"  # the PM QoS device (tests: a file of their own)
     threads: Callable[[], list[int]] = _main_thread      # the loop's: pinned, at rt_fifo_priority
     dds_threads: Callable[[], list[int]] = _dds_threads  # never pinned, at dds_priority()
 
@@ -267,6 +277,44 @@ def _fifo(s: RealtimeSettings, sys_: System) -> MeasureResult:
     return MeasureResult(Measure.FIFO, Outcome.APPLIED, f"priority {s.fifo_priority} (DDS threads {dds})")
 
 
+#: The PM QoS request this process holds open (its file descriptor), if any.
+_LATENCY_FD: list[int] = []
+
+
+def _cpu_latency(s: RealtimeSettings, sys_: System) -> MeasureResult:
+    """Hold a 0 us request on ``sys_.cpu_latency_path``: the kernel keeps it while the file is
+    open (:func:`release_cpu_latency` closes it; so does the process's exit)."""
+    if not s.cpu_latency:
+        return MeasureResult(Measure.CPU_LATENCY, Outcome.OFF)
+    if _LATENCY_FD:
+        return MeasureResult(Measure.CPU_LATENCY, Outcome.APPLIED, "0 us (held already)")
+    try:
+        fd = os.open(sys_.cpu_latency_path, os.O_WRONLY)
+    except FileNotFoundError:
+        return MeasureResult(Measure.CPU_LATENCY, Outcome.NOT_AVAILABLE, f"no {sys_.cpu_latency_path} (PM QoS)")
+    except OSError as exc:
+        outcome = Outcome.NOT_PERMITTED if _denied(exc) else Outcome.NOT_AVAILABLE
+        return MeasureResult(Measure.CPU_LATENCY, outcome, f"errno {errno.errorcode.get(exc.errno, exc.errno)}: "
+                                                           f"{exc.strerror}")
+    try:
+        os.write(fd, struct.pack("i", 0))
+    except OSError as exc:
+        os.close(fd)
+        return MeasureResult(Measure.CPU_LATENCY, Outcome.NOT_AVAILABLE,
+                             f"errno {errno.errorcode.get(exc.errno, exc.errno)}: {exc.strerror}")
+    _LATENCY_FD.append(fd)
+    return MeasureResult(Measure.CPU_LATENCY, Outcome.APPLIED, "0 us, held while the process runs")
+
+
+def release_cpu_latency() -> None:
+    """Close the PM QoS request (the CPUs may idle deeply again)."""
+    while _LATENCY_FD:
+        try:
+            os.close(_LATENCY_FD.pop())
+        except OSError:
+            pass
+
+
 class GcGuard:
     """The garbage collector during a run: frozen start-up, collection off or on, every pause timed."""
 
@@ -339,7 +387,8 @@ _PROCESS: _Applied | None = None
 def apply(settings: RealtimeSettings, system: System | None = None) -> tuple[RealtimeReport, GcGuard]:
     """Apply every measure of ``settings`` to this process now; (the report, the GC guard)."""
     sys_ = system or System()
-    results = [_mlockall(settings, sys_), _affinity(settings, sys_), _fifo(settings, sys_)]
+    results = [_mlockall(settings, sys_), _affinity(settings, sys_), _fifo(settings, sys_),
+               _cpu_latency(settings, sys_)]
     guard = GcGuard(settings.gc)
     results.append(guard.start())
     return RealtimeReport(tuple(results)), guard
@@ -365,6 +414,7 @@ def release(user: str = "") -> None:
         _PROCESS.users.remove(user)
     if not _PROCESS.users:
         _PROCESS.gc.stop()
+        release_cpu_latency()
 
 
 def parameter_specs(on_by_default: bool = True, fifo_priority: int = 50):
@@ -390,6 +440,8 @@ def parameter_specs(on_by_default: bool = True, fifo_priority: int = 50):
         ParamSpec("rt_fifo_priority", int(fifo_priority), "real time: SCHED_FIFO priority of the process's threads (1-99; 0 none)",
                   integer(lo=0, hi=99), read_only=True),
         ParamSpec("rt_mlockall", True, "real time: lock the process's memory (mlockall)", read_only=True),
+        ParamSpec("rt_cpu_latency", True, "real time: hold a 0 us request on /dev/cpu_dma_latency (no deep CPU "
+                  "idle state; on a VM no halted vCPU to wake)", read_only=True),
         ParamSpec("rt_gc", GcMode.FREEZE_DISABLE.value, "real time: garbage collector during the run: "
                   "freeze_disable | freeze | default", one_of(*(m.value for m in GcMode)), read_only=True),
     )
@@ -397,7 +449,7 @@ def parameter_specs(on_by_default: bool = True, fifo_priority: int = 50):
 
 def off() -> RealtimeSettings:
     """Every measure off (the ablation's reference)."""
-    return RealtimeSettings(cpus=(), fifo_priority=0, mlockall=False, gc=GcMode.DEFAULT)
+    return RealtimeSettings(cpus=(), fifo_priority=0, mlockall=False, gc=GcMode.DEFAULT, cpu_latency=False)
 
 
 def settings_of(p: Mapping[str, Any]) -> RealtimeSettings | None:
@@ -407,7 +459,7 @@ def settings_of(p: Mapping[str, Any]) -> RealtimeSettings | None:
 
 __all__: Sequence[str] = ("GcGuard", "GcMode", "Measure", "MeasureResult", "Outcome", "RealtimeReport",
                           "RealtimeSettings", "System", "apply", "apply_once", "off", "parameter_specs",
-                          "release", "settings_of")
+                          "release", "release_cpu_latency", "settings_of")
 
 
 # --------------------------------------------------------------------------- the host
