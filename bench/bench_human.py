@@ -8,7 +8,6 @@ around them is kept). Usage: ``python bench/bench_human.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import math
 import platform
 import re
 import time
