@@ -24,11 +24,12 @@ import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from exo_dynamics.joints import JOINT_NAMES
-from exo_ros_common.interfaces import DESIRED, EVENTS, EVENTS_QOS, STREAM_QOS
+from exo_ros_common.interfaces import CLOCK, CLOCK_QOS, DESIRED, EVENTS, EVENTS_QOS, STREAM_QOS
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common.params import parse_topic_counts
 from exo_ros_common.wire import JointStateEncoder
@@ -70,6 +71,13 @@ class GaitPlayer(Node):
         self.pub = self.create_publisher(JointState, DESIRED, STREAM_QOS)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
         self.timer = self.create_timer(1.0 / self.rate_hz, self.on_timer)
+        # simulated time: the newest /clock as received reliably. rclpy's time source takes /clock
+        # best effort (depth 1); a lost last /clock left the node clock behind the plant's, its
+        # samples unpublished, and the lock-step loop waiting (plant -> controller -> samples ->
+        # clock) until the plant's live-controller bound (seen under load)
+        self.clock_ns = 0
+        if not self.wall:
+            self.create_subscription(ClockMsg, CLOCK, self.on_clock, CLOCK_QOS)
         self.get_logger().info(
             f"playing {self.cycles} cycle(s) of {self.reference.period:.3f} s at {self.rate_hz:g} Hz "
             f"({self.n_samples} samples, {self.lookahead_ns * 1e-9:g} s ahead) from {self.reference.source[:60]!r}")
@@ -112,10 +120,18 @@ class GaitPlayer(Node):
         self.started = True
         self.on_timer()  # in simulated time, before the first /clock: the first look-ahead of samples
 
+    def on_clock(self, msg: ClockMsg) -> None:
+        """Simulated time: a /clock message (reliable), then the samples due by it."""
+        self.clock_ns = max(self.clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        self.on_timer()
+
     def on_timer(self) -> None:
         if not self.started:
             return
-        horizon = self.get_clock().now().nanoseconds + self.lookahead_ns
+        now_ns = self.get_clock().now().nanoseconds
+        if not self.wall:
+            now_ns = max(now_ns, self.clock_ns)
+        horizon = now_ns + self.lookahead_ns
         while self.next_k < self.n_samples and self.epoch_ns + self.next_k * self.dt_ns <= horizon:
             k = self.next_k
             q, qd, _ = self.reference.evaluate(k * self.dt_ns * 1e-9)
