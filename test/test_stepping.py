@@ -367,10 +367,12 @@ def test_compiled_plant_with_a_prescribed_pelvis_runs_the_numpy_path():
 
 
 # ---------------------------------------------------------------------------- real time
-def run_realtime(latency_periods, ticks, *, law=LAW, stall=None, dead=None, end_k=10_000, setup=None, **settings):
+def run_realtime(latency_periods, ticks, *, law=LAW, stall=None, dead=None, end_k=10_000, setup=None,
+                 watchdog=None, **settings):
     """Ticks every period (optionally a plant stall: no tick in [a, b) s); the controller answers
     each state ``latency_periods`` later (none while ``dead`` = (a, b) s); ``setup(stepper)``
-    before the start."""
+    before the start; ``watchdog`` = (every n periods, phase in periods): the node's slow
+    watchdog calls, between the ticks (before the answers that arrive later in the period)."""
     st, sink = make(mode=Mode.REALTIME, end_k=end_k, **settings)
     if setup is not None:
         setup(st)
@@ -386,6 +388,10 @@ def run_realtime(latency_periods, ticks, *, law=LAW, stall=None, dead=None, end_
             st.on_command(stamp, tau, arrival)
         pending = [p for p in pending if p[0] > now]
         st.on_timer(now)
+        if watchdog and i % watchdog[0] == 0:
+            published = len(sink.states)
+            st.on_watchdog(epoch + (i + watchdog[1]) * P)
+            assert len(sink.states) == published, "the watchdog published a state"
         for s in sink.states[seen:]:
             t_pub = now
             if not (dead and dead[0] <= now - epoch < dead[1]):
@@ -457,6 +463,27 @@ def test_realtime_pacer_on_the_period_boundaries_counts_no_jitter_as_late():
 
     assert late_periods(0.0, 0.4) == 0
     assert late_periods(0.5, 0.004) > 50  # measured: 79 of 300
+
+
+def test_realtime_watchdog_between_ticks_integrates_nothing():
+    """The node's watchdog calls the stepper at its own phase (every 20 ms). In real time it must
+    not tick: a tick at 0.6 of a period rounds to the next boundary, so it integrated that period
+    before its answer (due at 0.7) on the previous period's command (or the safe torque where
+    that one was too old), published the next state 0.4 periods early and counted a period
+    error of 0.4 periods. Measured before the fix, here: 15 of 300 periods on a one-period-old
+    command, period error max 590 us."""
+    st, sink = run_realtime(0.7, 300, end_k=300, watchdog=(20, 0.6))
+    assert [s[0] for s in sink.states] == [5_000_000_000 + k * 1_000_000 for k in range(301)]
+    assert not any(s[4] for s in sink.states)
+    for prev, cur in zip(sink.states[:-1], sink.states[1:]):
+        np.testing.assert_allclose(cur[3], answer(prev)[1], atol=1e-12)   # age 0: its own answer
+    fin = sink.last("finished")
+    assert fin["safe_steps"] == 0 and fin["missed_periods"] == 0
+    assert fin["period_error_us_max"] < 1.0, fin["period_error_us_max"]  # only the pacer's ticks count
+    lock, _ = make(end_k=300)                                  # lock-step: the watchdog is its timer
+    lock.start(0.0)
+    lock.on_watchdog(100.0)                                    # far past every timeout, no answer
+    assert lock._degraded and lock.stats.command_timeouts == 1
 
 
 def test_realtime_plant_stall_is_caught_up_period_by_period_on_the_safe_torque():

@@ -87,7 +87,8 @@ class DirectLink:
 #: The stepper's methods that may publish a state (through the plant's sink). Not
 #: ``set_max_command_age``: the plant calls it from a worker thread too (the law's age computed),
 #: and a delivery must stay on the executor's thread.
-_STEPPER_CALLS = frozenset(("start", "on_command", "on_timer", "on_progress", "on_controller", "abort"))
+_STEPPER_CALLS = frozenset(("start", "on_command", "on_timer", "on_watchdog", "on_progress", "on_controller",
+                            "abort"))
 
 
 class StepperGuard:

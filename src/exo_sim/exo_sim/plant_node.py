@@ -562,7 +562,8 @@ class PlantSimulator(Node):
             self._try_start()
             return
         self._controller_presence()
-        self.on_pace()
+        self.stepper.on_watchdog(time.monotonic())  # real time: the pacer's ticks only (Stepper.on_watchdog)
+        self._sync_pacer()
 
     def _apply_realtime(self) -> None:
         """The process measures (once per process; a composed controller may have applied them),

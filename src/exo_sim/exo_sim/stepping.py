@@ -387,8 +387,23 @@ class Stepper:
             return
         self._unblock(now)
 
+    def on_watchdog(self, now: float) -> None:
+        """The slow watchdog's call (every few 10 ms, at its own phase).
+
+        Lock-step: what :meth:`on_timer` does (the answer's timeout, the recorder's, the
+        periods on the safe torque). Real time: nothing, as the pacer's ticks on the period
+        boundaries do it all (stalls and timeouts included). A tick at the watchdog's phase
+        rounds to the nearest boundary: it would integrate a period up to half of it early,
+        on the safe torque if that period's answer is not in yet, publish the next state
+        before its time, and count a period error of up to half a period.
+        """
+        if self.s.mode is Mode.REALTIME:
+            return
+        self.on_timer(now)
+
     def on_timer(self, now: float) -> None:
-        """Watchdog (lock-step) or pacing tick (real time, and lock-step on the safe torque)."""
+        """Pacing tick (real time, and lock-step on the safe torque), or the watchdog's in
+        lock-step (:meth:`on_watchdog`)."""
         if self.finished or not self.started:
             return
         if self.s.mode is Mode.REALTIME:
