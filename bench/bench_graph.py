@@ -369,8 +369,9 @@ def _params_file(folder: Path, nodes: tuple[dict, dict, dict]) -> Path:
     import yaml
 
     plant, ctrl, player = nodes
-    # SCHED_FIFO is opt-in in the config files (rt_fifo_priority: 0): every variant but those that
-    # switch it off runs with the priorities measured (plant and controller 50, the player 40)
+    # The configuration's SCHED_FIFO priorities (plant and controller 50, the player 40), written
+    # out so that a --compare-env series against a checkout from before they were the default
+    # (rt_fifo_priority 0 there) measures the same variants
     plant, ctrl, player = ({"rt_fifo_priority": 50, **plant}, {"rt_fifo_priority": 50, **ctrl},
                            {"rt_fifo_priority": 40, **player})
     nodes = (plant, ctrl, player)

@@ -80,7 +80,7 @@ exo_controller:
     rt_measures: false
     rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
     rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
-    rt_fifo_priority: 0     # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling (opt-in: 50 measured, plant.yaml says why)
+    rt_fifo_priority: 50    # SCHED_FIFO priority, 1-99 (DDS threads one below); 0 = ordinary scheduling
     rt_mlockall: true
     rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default

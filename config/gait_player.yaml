@@ -22,8 +22,8 @@ gait_player:
     rt_measures: false
     rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
     rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
-    rt_fifo_priority: 0     # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling (opt-in: 40, below the
-                            # plant's and controller's 50, so the 1 kHz loop never waits for the 100 Hz stream)
+    rt_fifo_priority: 40    # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling (40: below the plant's and
+                            # the controller's 50, so the 100 Hz stream never delays the 1 kHz loop)
     rt_mlockall: true
     rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default

@@ -60,10 +60,9 @@ plant_simulator:
     rt_measures: true       # false: none of the rt_* measures below
     rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
     rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
-    rt_fifo_priority: 0     # SCHED_FIFO priority of the process's threads, 1-99; 0 = ordinary scheduling.
-                            # Opt-in (50 is what docs/realtime.md measured): a real-time plant at 50
-                            # with its DDS threads on the same pinned CPU stopped for good once in a
-                            # clean-clone CI run (test_realtime_losses_are_counted_exactly)
+    rt_fifo_priority: 50    # SCHED_FIFO priority of the loop's thread, 1-99 (its DDS threads one below,
+                            # unpinned); 0 = ordinary scheduling. Not permitted for an unprivileged user
+                            # without a limits.conf rtprio grant: one warning line, the run goes on
     rt_mlockall: true       # lock the process's memory (no page faults in the loop)
     rt_cpu_latency: true    # hold /dev/cpu_dma_latency at 0 us: no deep CPU idle (on a VM: no halted vCPU to wake)
     rt_gc: freeze_disable   # garbage collector in the run: freeze_disable | freeze | default

@@ -64,6 +64,7 @@ def test_not_permitted_is_one_line_and_never_raises():
     assert report.outcome(Measure.GC) is Outcome.OFF
     msg = report.message()
     assert msg is not None and "\n" not in msg and msg.count(" not permitted (") == 3
+    assert "limits.conf" in msg  # how to permit them, on the same line
 
 
 def test_not_available_and_off():
@@ -72,6 +73,7 @@ def test_not_available_and_off():
                     threads=lambda: [1], dds_threads=lambda: [], cpu_latency_path="/nonexistent/cpu_dma_latency")
     report = _measures(RealtimeSettings(), system)
     assert [r.outcome for r in report.results[:4]] == [Outcome.NOT_AVAILABLE] * 4
+    assert "limits.conf" not in report.message()  # no permission would make them available
     off = _measures(rt.off(), _calls()[1])
     assert [r.outcome for r in off.results] == [Outcome.OFF] * 5 and off.message() is None
 

@@ -32,5 +32,5 @@ PLAYER = NodeParameters(
         # real time (issue #20; exo_ros_common.realtime): the desired stream is part of the loop (a
         # late sample stops the controller's answers); off by default, exo-bringup --mode realtime
         # switches it on, below the plant's and the controller's priority
-        *realtime_specs(on_by_default=False, fifo_priority=0),
+        *realtime_specs(on_by_default=False, fifo_priority=40),
     ))

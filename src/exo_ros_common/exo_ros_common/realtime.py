@@ -138,7 +138,12 @@ class RealtimeReport:
         """One line naming the measures that were asked for and did not apply (None: all did)."""
         missing = [f"{r.measure.value} {r.outcome.value.replace('_', ' ')} ({r.detail})" for r in self.results
                    if r.outcome in (Outcome.NOT_PERMITTED, Outcome.NOT_AVAILABLE)]
-        return ("real-time measures not applied: " + "; ".join(missing)) if missing else None
+        if not missing:
+            return None
+        hint = ("; to permit them: limits.conf rtprio and memlock for the user, or CAP_SYS_NICE and "
+                "CAP_IPC_LOCK (README, 'Real time that holds its rate')"
+                if any(r.outcome is Outcome.NOT_PERMITTED for r in self.results) else "")
+        return "real-time measures not applied: " + "; ".join(missing) + hint
 
 
 def _denied(exc: OSError) -> bool:
@@ -407,7 +412,6 @@ def apply_once(settings: RealtimeSettings, user: str = "") -> tuple[RealtimeRepo
 
 def release(user: str = "") -> None:
     """A node's run ended: once every node that applied the measures has, the GC runs again."""
-    global _PROCESS
     if _PROCESS is None:
         return
     if user in _PROCESS.users:

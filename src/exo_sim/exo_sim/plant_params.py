@@ -117,7 +117,7 @@ PLANT = NodeParameters(
         ParamSpec("record_timeout_s", 10.0, "wall time to wait for a silent recorder before going on without "
                   "flow control, s", number(lo=0.0, lo_open=True, unit="s")),
         # real time (issue #20 item 3; exo_ros_common.realtime): applied in mode realtime only
-        *realtime_specs(on_by_default=True, fifo_priority=0),
+        *realtime_specs(on_by_default=True, fifo_priority=50),
         ParamSpec("rt_preallocate", True, "hot path: serialise the states into a buffer allocated before the "
                   "loop (false: a new message per state, as before issue #20)", read_only=True),
         ParamSpec("rt_direct", True, "composed with its controller (exo-plant-controller): each state goes to "
