@@ -18,6 +18,10 @@ Measured on the four separate node processes of ``exo-bringup`` (loopback DDS, E
   process (``exo-bringup --compose``: manual composition on one EventsExecutor), interleaved with
   the separate-process runs and the ping-pong (the composed process's CPU is one figure,
   ``plant_simulator+exo_controller``);
+- with ``--period-cpu``: only the CPU each 1 ms period costs the composed real-time process
+  (plant + controller, CT, every real-time measure on), per thread group, as is and with each
+  ``--compare-env`` (the code before a change), interleaved; ``--markdown FILE --label L`` writes
+  it as a section of FILE (give it a label of its own: a section of the same label is replaced);
 - real time (computed torque and PD at 1 kHz, optionally under ``../shared/tools/under-load``):
   achieved rate, period error, periods caught up, safe-torque periods, stalls (count, longest),
   state-to-command latency, divergences, the calibration's verdict, from each run's events.
@@ -81,7 +85,9 @@ def _thread_group(tid: str, pid: int, comm: str) -> str:
 
 
 def _threads_cpu_s(pid: int) -> dict[str, float]:
-    """CPU seconds of each live thread of ``pid``: ``{tid: (group, seconds)}``."""
+    """CPU seconds of each live thread of ``pid``: ``{tid: (group, seconds)}``; the scheduler's
+    on-CPU time (``/proc/<pid>/task/<tid>/schedstat``, ns) where the kernel has it, else the
+    clock ticks of ``stat`` (10 ms: over a 2-second run, +/- 5 us per period)."""
     out = {}
     try:
         tasks = list(Path(f"/proc/{pid}/task").iterdir())
@@ -89,11 +95,15 @@ def _threads_cpu_s(pid: int) -> dict[str, float]:
         return out
     for t in tasks:
         try:
-            fields = (t / "stat").read_text().rsplit(")", 1)[1].split()
             comm = (t / "comm").read_text().strip()
-        except OSError:
+            try:
+                seconds = int((t / "schedstat").read_text().split()[0]) * 1e-9
+            except (OSError, IndexError, ValueError):
+                fields = (t / "stat").read_text().rsplit(")", 1)[1].split()
+                seconds = (int(fields[11]) + int(fields[12])) / TICK
+        except (OSError, IndexError, ValueError):
             continue
-        out[t.name] = (_thread_group(t.name, pid, comm), (int(fields[11]) + int(fields[12])) / TICK)
+        out[t.name] = (_thread_group(t.name, pid, comm), seconds)
     return out
 
 
@@ -476,6 +486,102 @@ def ablation(args) -> str:
     return text
 
 
+#: ``--period-cpu``: the composed real-time process's CPU is read per thread group; these are
+#: the groups printed (``other``: rclpy's and numpy's helper threads, if any ran).
+CPU_GROUPS = ("main", "dds.ev", "dds.shm", "dds.other", "other")
+#: The composed process (plant + controller) in :func:`_processes`' naming.
+COMPOSED = "plant_simulator+exo_controller"
+
+
+def period_cpu(args) -> str:
+    """CPU per 1 ms control period of the composed real-time process (``exo-bringup --mode realtime
+    --compose``, CT at 1 kHz, every measure on: SCHED_FIFO as :func:`_params_file` sets it), as is
+    and with each ``--compare-env`` (for example ``PYTHONPATH=<an older checkout's src/*>``: the
+    code before a change), interleaved round by round; the markdown section of the results.
+
+    The CPU is the scheduler's on-CPU time of every thread of the process (``schedstat``, ns)
+    from the plant's start of stepping to its last reading, divided by the periods stepped;
+    split by thread group (:data:`CPU_GROUPS`); the other processes (recorder, gait player)
+    beside it. Ratios are to the first ``--compare-env`` variant (the reference, measured in the
+    same series), else to "as is"."""
+    folder = Path(tempfile.mkdtemp(prefix="exo_bench_cpu_"))
+    envs = []
+    for i, spec in enumerate(args.compare_env or []):
+        var, _, value = spec.partition("=")
+        envs.append((f"[{i + 1}] {var}={value if len(value) < 40 else '...' + value[-37:]}", {var: value}))
+    envs.append(("as is", {}))
+    params = _params_file(folder, ({}, {}, {}))
+    cycles = args.rt_cycles
+    res: dict[str, list] = {name: [] for name, _ in envs}
+    loads = [os.getloadavg()]
+    print(f"CPU per period of the composed real-time process, CT 1 kHz, {cycles} cycles x {args.period_cpu_runs} "
+          f"rounds x {len(envs)} variants; {_load()}", flush=True)
+    for i in range(args.period_cpu_runs):
+        k = i % len(envs)
+        for name, env in envs[k:] + envs[:k]:
+            sched: dict = {}
+            bag, cpu, threads, _ = one_run("realtime", 1000.0, cycles, "ct", env_extra=env, compose=True,
+                                           params=params, sched=sched, ok_codes=(0, 1, 3))
+            fin = finished(bag)
+            steps = max(fin["steps"], 1)
+            row = {"groups": {g: v / steps * 1e6 for g, v in threads.get(COMPOSED, {}).items()},
+                   "others": {n: sum(th.values()) / steps * 1e6 for n, th in threads.items() if n != COMPOSED},
+                   "wait": (sched[COMPOSED][1] / steps * 1e6) if COMPOSED in sched else None,
+                   "late": fin.get("missed_periods"), "safe": fin["safe_steps"],
+                   "p99": fin.get("latency_ms_p99"), "steps": fin["steps"], "load": os.getloadavg()[0]}
+            row["total"] = sum(row["groups"].values())
+            res[name].append(row)
+            print(f"  {name}: {row['total']:.0f} us/period (" +
+                  ", ".join(f"{g} {v:.0f}" for g, v in sorted(row["groups"].items())) +
+                  f"), late {row['late']}, safe {row['safe']}, latency p99 {row['p99'] or float('nan'):.2f} ms, "
+                  f"load {row['load']:.1f}", flush=True)
+    loads.append(os.getloadavg())
+
+    def med(rows, f):
+        vals = [v for v in (f(r) for r in rows) if v is not None]
+        return statistics.median(vals) if vals else float("nan")
+
+    ref_name = envs[0][0]
+    ref_total = med(res[ref_name], lambda r: r["total"])
+    ref_main = med(res[ref_name], lambda r: r["groups"].get("main"))
+    others = sorted({n for rows in res.values() for r in rows for n in r["others"]})
+    lines = [f"### {args.label}", "",
+             f"`{' '.join(['python', 'bench/bench_graph.py', *sys.argv[1:]])}`, "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; composed process (plant + controller), CT at "
+             f"1 kHz, {cycles} cycles ({res[envs[0][0]][0]['steps'] if res[envs[0][0]] else '?'} periods) per run, "
+             f"every real-time measure on (SCHED_FIFO 50); {args.period_cpu_runs} interleaved rounds of {len(envs)} "
+             f"variants; load average {' '.join(f'{x:.1f}' for x in loads[0])} at the start, "
+             f"{' '.join(f'{x:.1f}' for x in loads[1])} at the end, on {os.cpu_count()} CPUs. CPU: the scheduler's "
+             f"on-CPU time of the process's threads (schedstat) over the run, per period; medians over the rounds; "
+             f"ratios to {ref_name}.", "",
+             "| variant | CPU, us/period (x ref) | main thread (x ref) | " + " | ".join(g for g in CPU_GROUPS[1:]) +
+             " | " + " | ".join(f"{n}, us/period" for n in others) +
+             " | late periods | safe-torque periods | latency p99, ms | main-thread run-queue wait, us/period |",
+             "| --- " * (7 + len(CPU_GROUPS) - 1 + len(others)) + "|"]
+    for name, _ in envs:
+        rows = res[name]
+        if not rows:
+            continue
+        tot = med(rows, lambda r: r["total"])
+        main = med(rows, lambda r: r["groups"].get("main"))
+        lines.append(
+            f"| {name} | {tot:.0f} ({tot / ref_total:.2f}) | {main:.0f} ({main / ref_main:.2f}) | " +
+            " | ".join(f"{med(rows, lambda r, g=g: r['groups'].get(g, 0.0)):.0f}" for g in CPU_GROUPS[1:]) + " | " +
+            " | ".join(f"{med(rows, lambda r, n=n: r['others'].get(n)):.0f}" for n in others) +
+            f" | {med(rows, lambda r: r['late']):.0f} | {med(rows, lambda r: r['safe']):.0f} | "
+            f"{med(rows, lambda r: r['p99']):.2f} | {med(rows, lambda r: r['wait']):.1f} |")
+    lines += ["", "Per run (CPU us/period: total / main thread; late periods):", ""]
+    for name, _ in envs:
+        lines.append(f"- {name}: " + "; ".join(f"{r['total']:.0f} / {r['groups'].get('main', 0.0):.0f}; {r['late']}"
+                                               for r in res[name]))
+    lines.append("")
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        _write_section(Path(args.markdown), args.label, text)
+    return text
+
+
 def _write_section(path: Path, label: str, text: str) -> None:
     """Put ``text`` (a ``### label`` section) into ``path``: in place of a section of the same
     label, else before the ``<!-- end of bench results -->`` marker, else at the end (every other
@@ -517,7 +623,14 @@ def main() -> None:
     ap.add_argument("--only", action="append", help="ablation variants whose name contains this (repeatable)")
     ap.add_argument("--label", default="idle", help="ablation: the section's title (e.g. 'under load')")
     ap.add_argument("--markdown", help="ablation: write the results as a section of this file (docs/realtime.md)")
+    ap.add_argument("--period-cpu", action="store_true",
+                    help="CPU per control period of the composed real-time process (CT, 1 kHz), as is and with each "
+                         "--compare-env, interleaved; no other runs")
+    ap.add_argument("--period-cpu-runs", type=int, default=3, help="rounds of --period-cpu")
     args = ap.parse_args()
+    if args.period_cpu:
+        period_cpu(args)
+        return
     if args.ablation:
         ablation(args)
         return
