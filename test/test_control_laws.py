@@ -297,3 +297,57 @@ def test_reference_law_names_the_laws_it_offers():
     with pytest.raises(ParameterError) as err:
         make_reference_law("adaptive", ExoModel.from_subject("M01"))
     assert str(err.value) == "controller: expected one of the reference laws ('pd', 'pd_g', 'ct'), got 'adaptive'"
+
+
+@pytest.mark.parametrize("name", ["pd", "pd_g", "ct", "adaptive", "sliding_mode"])
+@pytest.mark.parametrize("pelvis", [False, True])
+def test_torque_one_is_torque_bit_for_bit(model, rng, name, pelvis):
+    """ControlLaw.torque_one (the controller node's one-state path) against torque: the same
+    torques, parts and next states, exactly, over a chain of updates carrying the law's state; with
+    a torque limit too."""
+    for limit in (np.zeros(6), np.full(6, 30.0)):
+        law = make_law(name, model, Gains(KP, KD, limit))
+        qa, qda, q_d, qd_d, qdd_d = states(rng, 40)
+        pel = rng.normal(size=(40, 2)) if pelvis else [None] * 40
+        x_ref = x_one = law.initial_state()
+        for i in range(40):
+            ref = law.torque(x_ref, 0.001 * i, qa[i], qda[i], q_d[i], qd_d[i], qdd_d[i], pel[i], dt=1e-3)
+            one = law.torque_one(x_one, 0.001 * i, qa[i], qda[i], q_d[i], qd_d[i], qdd_d[i], pel[i], dt=1e-3)
+            for a, b in zip(ref, one):
+                np.testing.assert_array_equal(a, b)
+            x_ref, x_one = ref.state, one.state
+    # without the desired acceleration (the laws that do not need it)
+    law = make_law(name, model)
+    if not law.needs_qdd:
+        x = law.initial_state()
+        ref = law.torque(x, 0.0, qa[0], qda[0], q_d[0], qd_d[0], dt=1e-3)
+        one = law.torque_one(x, 0.0, qa[0], qda[0], q_d[0], qd_d[0], dt=1e-3)
+        for a, b in zip(ref, one):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_torque_one_errors_are_torques(model, rng):
+    """What torque_one does not take on its fast path goes through torque: the same errors (a
+    non-finite input named with its index, a torque that overflows, CT without qdd_d, a wrong
+    shape), and lists or (1, 6) arrays give torque's answer."""
+    law = make_law("ct", model)
+    x = law.initial_state()
+    qa, qda, q_d, qd_d, qdd_d = (a[0] for a in states(rng, 1))
+    bad = qd_d.copy()
+    bad[4] = np.nan
+    with pytest.raises(NonFiniteError, match=r"qd_d: expected finite values, got nan at index \(4,\)"):
+        law.torque_one(x, 0.0, qa, qda, q_d, bad, qdd_d)
+    with pytest.raises(NonFiniteError, match="tau: expected finite torques from the ct law"):
+        law.torque_one(x, 0.0, np.zeros(6), np.full(6, 1e307), np.zeros(6), np.zeros(6), np.zeros(6))
+    with pytest.raises(ParameterError, match="qdd_d: expected the desired acceleration"):
+        law.torque_one(x, 0.0, qa, qda, q_d, qd_d)
+    with pytest.raises(ShapeError, match=r"qd: expected shape \(6,\), got \(5,\)"):
+        law.torque_one(x, 0.0, qa, qda[:5], q_d, qd_d, qdd_d)
+    ref = law.torque(x, 0.0, qa, qda, q_d, qd_d, qdd_d)
+    np.testing.assert_array_equal(law.torque_one(x, 0.0, qa.tolist(), qda, q_d, qd_d, qdd_d).tau, ref.tau)
+    # finite inputs whose sum overflows are still finite inputs
+    pd = make_law("pd", model)
+    big, z = np.array([1e308, 1e308, 0, 0, 0, 0.0]), np.zeros(6)
+    one = pd.torque_one(pd.initial_state(), 0.0, big, z, big, z, z)
+    np.testing.assert_array_equal(one.tau, pd.torque(pd.initial_state(), 0.0, big, z, big, z, z).tau)
+    np.testing.assert_array_equal(one.tau, 0.0)

@@ -139,3 +139,55 @@ def test_flush_waits_for_the_latched_publishers_first():
                                     pub("law_events", DurabilityPolicy.TRANSIENT_LOCAL)])
     flush_publishers(a, 1.0, b)
     assert calls == ["events", "law_events", "clock", "state", "commands"]
+
+
+DETACH_CHILD = """
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+from exo_ros_common.node_main import detach_from_executor
+
+rclpy.init()
+node = Node("detach_test")
+qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+pub = node.create_publisher(String, "/detach_test", qos)
+got = {"kept": 0, "detached": 0}
+node.create_subscription(String, "/detach_test", lambda m: got.__setitem__("kept", got["kept"] + 1), qos)
+sub = node.create_subscription(String, "/detach_test", lambda m: got.__setitem__("detached", got["detached"] + 1), qos)
+detach_from_executor(node, sub)
+try:
+    detach_from_executor(node, sub)
+except ValueError as exc:
+    print("again:", exc)
+ex = EventsExecutor()
+ex.add_node(node)
+# an entity created after the node was added: the executor looks at the node's entities again
+node.create_timer(0.005, lambda: pub.publish(String(data="x")))
+while got["kept"] < 20:
+    ex.spin_once(timeout_sec=1.0)
+print("matched", pub.get_subscription_count(), "graph", node.count_subscribers("/detach_test"))
+print("got", got["kept"] >= 20, got["detached"])
+ex.remove_node(node)
+node.destroy_node()
+print("destroyed")
+rclpy.try_shutdown()
+"""
+
+
+def test_a_detached_subscription_stays_in_the_graph_and_is_never_taken(ros_domain):
+    """exo_ros_common.node_main.detach_from_executor: the subscription stays matched and in the
+    graph (the composed nodes' direct link keeps the graph as it was) but its messages run no
+    callback, even after the executor re-reads the node's entities; it is destroyed with the node."""
+    import os
+
+    env = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain)}
+    p = subprocess.run([sys.executable, "-c", DETACH_CHILD], capture_output=True, text=True, timeout=120, env=env)
+    assert p.returncode == 0, p.stderr
+    out = p.stdout
+    assert "again: expected a subscription of node detach_test, got one on '/detach_test' that is not" in out, out
+    assert "matched 2 graph 2" in out, out
+    assert "got True 0" in out, out
+    assert "destroyed" in out, out

@@ -80,3 +80,30 @@ def test_garbage_is_a_wire_error(data):
 def test_wrong_length_is_refused():
     with pytest.raises(WireError, match="expected 2 values"):
         JointStateEncoder(["a", "b"]).encode(0, [1.0])
+
+
+def test_all_finite_is_isfinite_all(rng):
+    """exo_ros_common.messages.all_finite (the loop's one-sum check) says what np.isfinite(a).all()
+    of every array says: over seeded arrays with NaNs and infinities of both signs put in, finite
+    values whose sum overflows, empty arrays and 2-D ones; and NameMap.pick_arrays refuses a
+    non-finite value it picks."""
+    from exo_ros_common.messages import MessageError, NameMap, all_finite
+
+    specials = (np.nan, np.inf, -np.inf, 1e308, -1e308, 0.0)
+    for _ in range(500):
+        arrays = []
+        for _ in range(int(rng.integers(1, 4))):
+            a = rng.normal(size=int(rng.integers(0, 10))) * 10.0 ** rng.integers(-3, 300)
+            for i in range(a.size):
+                if rng.random() < 0.1:
+                    a[i] = specials[int(rng.integers(len(specials)))]
+            arrays.append(a.reshape(-1, 1) if rng.random() < 0.2 else a)
+        assert all_finite(*arrays) == all(bool(np.isfinite(a).all()) for a in arrays), arrays
+    assert all_finite(np.array([1e308, 1e308]), np.zeros(0))
+    assert not all_finite(np.array([np.inf, -np.inf]))
+    names = NameMap(["b", "a"])
+    q, v = names.pick_arrays(("a", "b", "c"), np.array([1.0, 2.0, np.nan]), np.array([3.0, 4.0, 5.0]))
+    np.testing.assert_array_equal(q, [2.0, 1.0])
+    np.testing.assert_array_equal(v, [4.0, 3.0])
+    with pytest.raises(MessageError, match="JointState: expected finite positions and velocities"):
+        names.pick_arrays(("a", "b"), np.array([1.0, 2.0]), np.array([np.inf, 4.0]))

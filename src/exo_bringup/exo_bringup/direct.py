@@ -7,8 +7,12 @@ intra-process DDS deliveries and two executor wake-ups inside every control peri
 hands the state's bytes from the plant's publishing callback straight to the controller's
 ``on_state`` and the command's bytes straight back to the plant's ``take_command``, in the same
 callback. Both are still published as before (the recorder, a live viewer, anyone else sees the
-same topics and the bag holds the same messages); the DDS copies the two nodes would receive from
-each other are dropped unread (their subscriptions stay, so the graph looks the same).
+same topics and the bag holds the same messages). The two nodes' subscriptions to each other's
+topics (the controller's states, the plant's commands) stay in the graph and matched, so every
+count and tool sees the same graph, but they are detached from the executor
+(:func:`exo_ros_common.node_main.detach_from_executor`): the DDS copies the nodes would receive
+from each other are never taken, so they wake no executor and run no Python (before, each was
+taken and dropped unread: two executor wake-ups per control period).
 
 Neither node is re-entered: what a node publishes while it runs is queued, and delivered once
 its call has returned (the plant's: every call into its stepper, :class:`StepperGuard`; the
@@ -27,6 +31,8 @@ still: measured, docs/realtime.md). In lock-step one state is out at a time, so 
 from __future__ import annotations
 
 from collections import deque
+
+from exo_ros_common.node_main import detach_from_executor
 
 
 class DirectLink:
@@ -49,6 +55,10 @@ class DirectLink:
         self.dropped = 0  # states superseded before the controller took them (real-time catch-up)
         plant.direct = self
         controller.direct = self
+        # each other's DDS copies: still matched (the graph and every count unchanged), never taken
+        for node, sub in ((plant, getattr(plant, "cmd_sub", None)), (controller, getattr(controller, "state_sub", None))):
+            if sub is not None:
+                detach_from_executor(node, sub)
 
     def state(self, data: bytes) -> None:
         """The plant published a state (serialized JointState): the controller answers it once the
@@ -92,28 +102,35 @@ _STEPPER_CALLS = frozenset(("start", "on_command", "on_timer", "on_progress", "o
 
 class StepperGuard:
     """A :class:`exo_sim.stepping.Stepper` whose calls, once the outermost returns, flush the link
-    (every other attribute is the stepper's)."""
+    (every other attribute is the stepper's).
+
+    The guarded calls are built once, as attributes of the guard (found without ``__getattr__``):
+    the plant calls into its stepper a few times per control period."""
 
     def __init__(self, stepper, link: DirectLink):
         object.__setattr__(self, "_stepper", stepper)
         object.__setattr__(self, "_link", link)
-        object.__setattr__(self, "_depth", 0)
+        depth = [0]  # calls into the stepper under way (a delivery flushes at the outermost's end)
+        for name in _STEPPER_CALLS:
+            method = getattr(stepper, name, None)
+            if method is not None:
+                object.__setattr__(self, name, self._guarded(method, depth, link))
 
-    def __getattr__(self, name):
-        value = getattr(self._stepper, name)
-        if name not in _STEPPER_CALLS:
-            return value
-
+    @staticmethod
+    def _guarded(method, depth: list, link: DirectLink):
         def call(*args, **kwargs):
-            object.__setattr__(self, "_depth", self._depth + 1)
+            depth[0] += 1
             try:
-                return value(*args, **kwargs)
+                return method(*args, **kwargs)
             finally:
-                object.__setattr__(self, "_depth", self._depth - 1)
-                if self._depth == 0:
-                    self._link.flush()
+                depth[0] -= 1
+                if depth[0] == 0:
+                    link.flush()
 
         return call
+
+    def __getattr__(self, name):
+        return getattr(self._stepper, name)
 
     def __setattr__(self, name, value):
         setattr(self._stepper, name, value)

@@ -176,7 +176,7 @@ class Controller(Node):
         # a backlog of stale ones (the plant would drop them)
         self.decoder = JointStateDecoder()
         self._warm_answer_path()
-        self.create_subscription(JointState, STATE, self.on_state_message, CONTROL_QOS, raw=True)
+        self.state_sub = self.create_subscription(JointState, STATE, self.on_state_message, CONTROL_QOS, raw=True)
         self.get_logger().info(f"law {self.law_name}, model {self.model.subject.name}, reference "
                                f"{self.mode.value}, commands on {commands_topic(name)}")
         self.law_event()
@@ -303,8 +303,8 @@ class Controller(Node):
         qa, qda = self.sensor.measure(qa, qda)  # what the law sees (true state + noise, if any)
         try:
             pel = self.reference.pelvis_acceleration(t) if self.pelvis == "prescribed" else None
-            out = self.laws[self.law_name].torque(self.law_state, t, qa, qda, q_d, qd_d, qdd_d, pel,
-                                                  dt=self.period_s)
+            out = self.laws[self.law_name].torque_one(self.law_state, t, qa, qda, q_d, qd_d, qdd_d, pel,
+                                                      dt=self.period_s)
         except ExoError as exc:
             self.counts["bad_states"] += 1
             self.get_logger().error(f"skipping state: {exc}", throttle_duration_sec=1.0)

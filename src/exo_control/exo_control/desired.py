@@ -557,5 +557,7 @@ class StreamFollower:
 
     def take_events(self) -> list[tuple[str, dict]]:
         """The transitions since the last call, oldest first: (event name, fields)."""
+        if not self._events:  # (the common case: asked for every state answered)
+            return []
         out, self._events = self._events, []
         return out

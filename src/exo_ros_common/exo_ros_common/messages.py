@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -35,6 +36,18 @@ def joint_state(ns: int, names: Sequence[str], position=(), velocity=(), effort=
     msg.velocity = [float(x) for x in velocity]
     msg.effort = [float(x) for x in effort]
     return msg
+
+
+def all_finite(*arrays: np.ndarray) -> bool:
+    """True if every value of the float arrays is finite (what ``np.isfinite(a).all()`` of each
+    says), in a fraction of its time on the few values of one message: a sum of finite numbers is
+    finite and a NaN or an infinity makes it not, so one sum of Python floats decides; only a sum
+    that is not finite (a non-finite value, or finite values that overflow) is checked value by
+    value."""
+    total = 0.0
+    for a in arrays:
+        total += sum(a.tolist() if a.ndim == 1 else a.ravel().tolist())
+    return math.isfinite(total) or all(bool(np.isfinite(a).all()) for a in arrays)
 
 
 class NameMap:
@@ -73,6 +86,6 @@ class NameMap:
                                f"{len(position)} and {len(velocity)}")
         q = np.asarray(position, dtype=float)[idx]
         v = np.asarray(velocity, dtype=float)[idx] if need_velocity else np.zeros(len(idx))
-        if not (np.isfinite(q).all() and np.isfinite(v).all()):
+        if not all_finite(q, v):
             raise MessageError(f"JointState: expected finite positions and velocities, got {q} {v}")
         return q, v

@@ -165,6 +165,32 @@ def _latched(pub) -> bool:
 NodeFactory = Callable[[], Node]
 
 
+def detach_from_executor(node: Node, subscription) -> None:
+    """Keep ``subscription`` in the graph and matched to its publishers, but out of every executor
+    that ``node`` is added to from now on: its messages are never taken, so they wake no executor
+    and run no Python (DDS keeps the newest ones in the reader's history, as its QoS says).
+
+    For a subscription whose messages come another way (a composed node's direct link,
+    :mod:`exo_bringup.direct`): the graph still shows it, with its node, topic and QoS, and a
+    publisher still counts it as matched (``get_subscription_count``), so what other nodes and
+    tools observe is unchanged. Call it before the node is added to an executor (an executor takes
+    a node's subscriptions when the node is added). The subscription is destroyed with the node.
+    """
+    subs = node._subscriptions  # rclpy keeps a node's subscriptions in this list; executors read it
+    if subscription not in subs:
+        raise ValueError(f"expected a subscription of node {node.get_name()}, got one on "
+                         f"{getattr(subscription, 'topic_name', subscription)!r} that is not")
+    subs.remove(subscription)
+    destroy = node.destroy_node
+
+    def destroy_node():  # back into the node's list, so that rclpy destroys it with the others
+        if subscription not in node._subscriptions:
+            node._subscriptions.append(subscription)
+        return destroy()
+
+    node.destroy_node = destroy_node
+
+
 @dataclass(frozen=True)
 class Composition:
     """Several nodes in one process on one executor (manual composition).

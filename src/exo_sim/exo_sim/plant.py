@@ -178,18 +178,17 @@ class SteppedPlant:
         if self.diverged:
             return False
         self.tau = tau
-
-        def accel(q, v, torque, p):
-            return self.dynamics.forward_one(q, v, torque, p)
-
         sub_tau = tau
+        if self._compiled is None:  # the numpy path's right-hand side (the compiled one has its own)
+            def accel(q, v, torque, p):
+                return self.dynamics.forward_one(q, v, torque, p)
 
-        def tau_of(ts, q, v):
-            return sub_tau, self.pelvis_acc(ts)
+            def tau_of(ts, q, v):
+                return sub_tau, self.pelvis_acc(ts)
 
         t0 = self.t
         q, v = self.qa, self.qda
-        applied = np.zeros(6)
+        applied = np.zeros(6) if self.lag is not None else None
         for i in range(self.sub):  # checked after every sub-step, as the offline runner does
             if self.lag is not None:  # the sub-step's mean torque, then the lag's state at its end
                 f_e, f_m = self.lag
@@ -198,8 +197,7 @@ class SteppedPlant:
                 lag_advance(tau, self.y, f_e)
                 applied += sub_tau
             if self._compiled is not None:
-                q, v, out = self._sub_step_compiled(q, v, np.ascontiguousarray(sub_tau, dtype=float),
-                                                    t0 + (i + 1) * self.h)
+                q, v, out = self._sub_step_compiled(q, v, sub_tau, t0 + (i + 1) * self.h)
             else:
                 q, v = rk4_step(accel, t0 + i * self.h, q, v, self.h, tau_of)
                 out = out_of_bounds(self.reference.evaluate(t0 + (i + 1) * self.h)[0], q, v, self.settings)

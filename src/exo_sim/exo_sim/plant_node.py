@@ -86,7 +86,7 @@ from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES
 from exo_ros_common.interfaces import (ALIVE_QOS, CLOCK, CLOCK_QOS, CONTROL_QOS, DESIRED, DESIRED_QOS, EVENTS,
                                        EVENTS_QOS, PROGRESS, PROGRESS_QOS, STATE, STREAM_QOS, Frame,
                                        commands_topic, controller_alive_topic)
-from exo_ros_common.messages import NameMap, stamp_ns, time_msg
+from exo_ros_common.messages import NameMap, all_finite, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common import realtime
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
@@ -507,7 +507,7 @@ class PlantSimulator(Node):
             if len(view.effort) != len(view.names):
                 raise ValueError(f"expected {len(view.names)} efforts (one per name), got {len(view.effort)}")
             tau = np.asarray(view.effort, dtype=float)[idx]
-            if not np.isfinite(tau).all():
+            if not all_finite(tau):
                 raise ValueError(f"expected finite torques, got {tau.tolist()}")
         except (ExoError, ValueError) as exc:
             if self.stepper is not None:

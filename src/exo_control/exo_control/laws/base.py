@@ -48,6 +48,7 @@ torque limit the clipping is counted in the feedback (feedback = saturated total
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar, NamedTuple
 
@@ -303,6 +304,48 @@ class ControlLaw:
         if one:
             return LawOutput(tau[0], ff[0], fb[0], XN[0])
         return LawOutput(tau, ff, fb, XN)
+
+    def torque_one(self, state, t: float, q, qd, q_d, qd_d, qdd_d=None, pelvis_acc=None, *,
+                   dt: float = 0.0) -> LawOutput:
+        """:meth:`torque` (``parts=True``) for one state: the same compiled call on the same
+        packed inputs, so the same numbers bit for bit (``test/test_control_laws.py``), with less
+        work around it (the controller node's answer path, once per control period).
+
+        Inputs that are not all float64 arrays of shape (6,) (``pelvis_acc``: (2,) or None) and
+        a state of the law's length, or that are not all finite, go through :meth:`torque`
+        itself (which raises the same errors for them). The arrays returned are new for every
+        call.
+        """
+        S = self.state_size
+        arrays = (q, qd, q_d, qd_d) if qdd_d is None else (q, qd, q_d, qd_d, qdd_d)
+        if ((qdd_d is None and self.needs_qdd)
+                or any(type(a) is not np.ndarray or a.shape != (6,) or a.dtype != np.float64 for a in arrays)
+                or (pelvis_acc is not None and (type(pelvis_acc) is not np.ndarray or pelvis_acc.shape != (2,)
+                                                or pelvis_acc.dtype != np.float64))
+                or type(state) is not np.ndarray or state.shape != (S,) or state.dtype != np.float64):
+            return self.torque(state, t, q, qd, q_d, qd_d, qdd_d, pelvis_acc, dt=dt, parts=True)
+        U = np.zeros((1, U_SIZE))
+        u = U[0]
+        u[U_Q:U_Q + 6] = q
+        u[U_QD:U_QD + 6] = qd
+        u[U_QDES:U_QDES + 6] = q_d
+        u[U_QDDES:U_QDDES + 6] = qd_d
+        if qdd_d is not None:
+            u[U_QDDDES:U_QDDDES + 6] = qdd_d
+        if pelvis_acc is not None:
+            u[U_PELVIS:U_PELVIS + 2] = pelvis_acc
+        if not math.isfinite(sum(u.tolist())):  # a sum of finite numbers is finite (else: overflow, or not)
+            if not np.isfinite(U).all():
+                return self.torque(state, t, q, qd, q_d, qd_d, qdd_d, pelvis_acc, dt=dt, parts=True)
+        OUT = np.empty((1, 4, 6))
+        XN = np.empty((1, S))
+        # (numba's compiled arithmetic raises no floating-point warnings: no np.errstate needed)
+        _REGISTRY["torque_rows"](self._code, self.params(1), np.ascontiguousarray(state.reshape(1, S)), float(t),
+                                 float(dt), U, True, OUT, XN)
+        out = OUT[0]
+        if not math.isfinite(sum(out[:3].ravel().tolist())):
+            self._finite(OUT[:, :3], "torques")  # raises, unless a finite sum overflowed
+        return LawOutput(out[OUT_TAU], out[OUT_FF], out[OUT_FB], XN[0])
 
     def warm_up(self) -> None:
         """Load (or, the first time after an edit of the loop's sources, compile) the compiled law
