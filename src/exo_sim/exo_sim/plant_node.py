@@ -233,7 +233,8 @@ class PlantSimulator(Node):
         self.create_subscription(TimeReference, PROGRESS, self.on_progress, PROGRESS_QOS)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.wall)
-        self.pacer = None
+        self.pace_at: float | None = None  # monotonic s of the next pacing tick (spin), None: not pacing
+        self.pace_period = 1.0 / self.rate
         self.get_logger().info(f"plant {self.model.subject.name} ({self.plant_model}), {self.mode.value}, "
                                f"{self.rate:g} Hz")
 
@@ -581,14 +582,40 @@ class PlantSimulator(Node):
             self._sync_pacer()
 
     def _sync_pacer(self) -> None:
-        """A control-period timer while the stepper paces (real time, or lock-step on the safe torque)."""
+        """A control-period tick while the stepper paces (real time, or lock-step on the safe
+        torque): the first one period after the next period boundary (real time; lock-step: one
+        period from now), then one per period on the same phase (:meth:`spin`)."""
         want = self.stepper is not None and self.stepper.needs_pacer
-        if want and self.pacer is None:
-            time.sleep(self.stepper.pacer_delay(time.monotonic()))  # real time: ticks on the period boundaries
-            self.pacer = self.create_timer(1.0 / self.rate, self.on_pace, clock=self.wall)
-        elif not want and self.pacer is not None:
-            self.destroy_timer(self.pacer)
-            self.pacer = None
+        if want and self.pace_at is None:
+            now = time.monotonic()
+            self.pace_at = now + self.stepper.pacer_delay(now) + self.pace_period
+        elif not want and self.pace_at is not None:
+            self.pace_at = None
+
+    def spin(self, executor) -> None:
+        """One iteration of the process's loop (:func:`exo_ros_common.node_main.run` calls a node's
+        own ``spin``; the composed controller has none): the executor's events until the next
+        pacing tick is due (:attr:`pace_at`), then the tick, in this thread.
+
+        Why not an rclpy timer at the control rate: the executor's timers run in a thread of their
+        own that wakes every period to hand each tick to this one (two wake-ups per period, and
+        that thread's CPU; ``bench/bench_graph.py --period-cpu``). Ticks keep the phase they
+        started on; a tick that comes late is followed by the next one due after it (no burst),
+        as an rclpy timer skips the ticks it missed."""
+        due = self.pace_at
+        if due is None:
+            executor.spin_once(timeout_sec=0.1)
+            return
+        wait = due - time.monotonic()
+        if wait > 0:
+            executor.spin_once(timeout_sec=wait)
+            due = self.pace_at
+            if due is None or time.monotonic() < due:
+                return  # an event came first (or the pacing stopped)
+        now = time.monotonic()
+        period = self.pace_period
+        self.pace_at = due + period * max(1, math.floor((now - due) / period) + 1)
+        self.on_pace()
 
     @property
     def finished(self) -> bool:
