@@ -503,7 +503,9 @@ def period_cpu(args) -> str:
     from the plant's start of stepping to its last reading, divided by the periods stepped;
     split by thread group (:data:`CPU_GROUPS`); the other processes (recorder, gait player)
     beside it. Ratios are to the first ``--compare-env`` variant (the reference, measured in the
-    same series), else to "as is"."""
+    same series), else to "as is". A run that did not sustain its rate (periods caught up late or
+    on the safe torque: the controller answers fewer states) costs less per period, so the
+    medians are also given over the sustained runs alone."""
     folder = Path(tempfile.mkdtemp(prefix="exo_bench_cpu_"))
     envs = []
     for i, spec in enumerate(args.compare_env or []):
@@ -528,7 +530,8 @@ def period_cpu(args) -> str:
                    "others": {n: sum(th.values()) / steps * 1e6 for n, th in threads.items() if n != COMPOSED},
                    "wait": (sched[COMPOSED][1] / steps * 1e6) if COMPOSED in sched else None,
                    "late": fin.get("missed_periods"), "safe": fin["safe_steps"],
-                   "p99": fin.get("latency_ms_p99"), "steps": fin["steps"], "load": os.getloadavg()[0]}
+                   "p99": fin.get("latency_ms_p99"), "steps": fin["steps"], "load": os.getloadavg()[0],
+                   "sustained": bool(fin.get("sustained"))}
             row["total"] = sum(row["groups"].values())
             res[name].append(row)
             print(f"  {name}: {row['total']:.0f} us/period (" +
@@ -544,6 +547,9 @@ def period_cpu(args) -> str:
     ref_name = envs[0][0]
     ref_total = med(res[ref_name], lambda r: r["total"])
     ref_main = med(res[ref_name], lambda r: r["groups"].get("main"))
+    # a run with many periods caught up late or on the safe torque does less work per period (the
+    # controller answers only the newest state): the runs that sustained the rate compare alike
+    ref_sustained = med([r for r in res[ref_name] if r["sustained"]], lambda r: r["total"])
     others = sorted({n for rows in res.values() for r in rows for n in r["others"]})
     lines = [f"### {args.label}", "",
              f"`{' '.join(['python', 'bench/bench_graph.py', *sys.argv[1:]])}`, "
@@ -554,26 +560,30 @@ def period_cpu(args) -> str:
              f"{' '.join(f'{x:.1f}' for x in loads[1])} at the end, on {os.cpu_count()} CPUs. CPU: the scheduler's "
              f"on-CPU time of the process's threads (schedstat) over the run, per period; medians over the rounds; "
              f"ratios to {ref_name}.", "",
-             "| variant | CPU, us/period (x ref) | main thread (x ref) | " + " | ".join(g for g in CPU_GROUPS[1:]) +
+             "| variant | CPU, us/period (x ref) | sustained runs only: CPU, us/period (x ref; runs) | "
+             "main thread (x ref) | " + " | ".join(g for g in CPU_GROUPS[1:]) +
              " | " + " | ".join(f"{n}, us/period" for n in others) +
              " | late periods | safe-torque periods | latency p99, ms | main-thread run-queue wait, us/period |",
-             "| --- " * (7 + len(CPU_GROUPS) - 1 + len(others)) + "|"]
+             "| --- " * (8 + len(CPU_GROUPS) - 1 + len(others)) + "|"]
     for name, _ in envs:
         rows = res[name]
         if not rows:
             continue
         tot = med(rows, lambda r: r["total"])
         main = med(rows, lambda r: r["groups"].get("main"))
+        kept = [r for r in rows if r["sustained"]]
+        sus = med(kept, lambda r: r["total"])
         lines.append(
-            f"| {name} | {tot:.0f} ({tot / ref_total:.2f}) | {main:.0f} ({main / ref_main:.2f}) | " +
+            f"| {name} | {tot:.0f} ({tot / ref_total:.2f}) | {sus:.0f} ({sus / ref_sustained:.2f}; {len(kept)}) | "
+            f"{main:.0f} ({main / ref_main:.2f}) | " +
             " | ".join(f"{med(rows, lambda r, g=g: r['groups'].get(g, 0.0)):.0f}" for g in CPU_GROUPS[1:]) + " | " +
             " | ".join(f"{med(rows, lambda r, n=n: r['others'].get(n)):.0f}" for n in others) +
             f" | {med(rows, lambda r: r['late']):.0f} | {med(rows, lambda r: r['safe']):.0f} | "
             f"{med(rows, lambda r: r['p99']):.2f} | {med(rows, lambda r: r['wait']):.1f} |")
-    lines += ["", "Per run (CPU us/period: total / main thread; late periods):", ""]
+    lines += ["", "Per run (CPU us/period: total / main thread; late periods; sustained):", ""]
     for name, _ in envs:
-        lines.append(f"- {name}: " + "; ".join(f"{r['total']:.0f} / {r['groups'].get('main', 0.0):.0f}; {r['late']}"
-                                               for r in res[name]))
+        lines.append(f"- {name}: " + "; ".join(f"{r['total']:.0f} / {r['groups'].get('main', 0.0):.0f}; {r['late']}; "
+                                               f"{'yes' if r['sustained'] else 'no'}" for r in res[name]))
     lines.append("")
     text = "\n".join(lines)
     print(text)
