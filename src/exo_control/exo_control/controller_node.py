@@ -269,7 +269,8 @@ class Controller(Node):
     # ------------------------------------------------------------------ states
     def on_state_message(self, data: bytes) -> None:
         """A state from the subscription (composed with the plant and linked directly: those come
-        by :meth:`on_state` from the plant's callback, and this copy is dropped)."""
+        by :meth:`on_state` from the plant's callback, and the subscription is detached from the
+        executor, :mod:`exo_bringup.direct`; a copy that still arrives here is dropped)."""
         if self.direct is None:
             self.on_state(data)
 
