@@ -315,12 +315,20 @@ def test_lz4_and_uncompressed_bags(tmp_path):
                                       [m.position for _, m in js])
 
 
-def test_parameter_events_are_subscribed_first():
+def test_parameter_events_are_subscribed_first_and_the_gate_topics_last():
     """The recorder's subscription order (exo_bag.recorder_node.subscription_order): the
-    volatile parameter events before every other topic, the rest as configured."""
+    volatile parameter events before every other topic, the rest as configured, but a
+    controller's commands and then the states (the topics the nodes' start gates wait on) last."""
     from exo_bag.recorder_node import subscription_order
+    from exo_ros_common.topics import is_commands_topic
 
     entries = ["/clock=rosgraph_msgs/msg/Clock", "/joint_states=sensor_msgs/msg/JointState",
-               "/parameter_events=rcl_interfaces/msg/ParameterEvent", "/exo_sim/events=std_msgs/msg/String"]
-    assert subscription_order(entries) == [entries[2], entries[0], entries[1], entries[3]]
+               "/parameter_events=rcl_interfaces/msg/ParameterEvent", "/exo_sim/events=std_msgs/msg/String",
+               "/exo_controller/commands=sensor_msgs/msg/JointState",
+               "/exo_controller/law_state=sensor_msgs/msg/JointState",
+               "/exo_controller/controller_state=trajectory_msgs/msg/JointTrajectory"]
+    assert subscription_order(entries) == [entries[i] for i in (2, 0, 3, 5, 6, 4, 1)]
     assert subscription_order(entries[:2]) == entries[:2]
+    assert [is_commands_topic(t) for t in ("/exo_controller/commands", "/mine/commands", "/commands",
+                                           "/a/b/commands", "/exo_controller/commands_x")] == [
+        True, True, False, False, False]

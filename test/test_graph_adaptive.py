@@ -130,6 +130,17 @@ def test_exo_analyze_writes_the_estimate(bags, tmp_path):
     assert (out / "estimate_0.png").stat().st_size > 0 and not (out / "estimate_1.png").exists()
 
 
+def recorded(bag, topic: str) -> int:
+    """Messages of ``topic`` the recorder has on disk (its metadata.yaml, rewritten at every flush)."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, KeyError, TypeError, yaml.YAMLError):
+        return 0
+    return sum(t["message_count"] for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] == topic)
+
+
 def test_switch_to_adaptive_restarts_the_estimate_from_the_model(tmp_path, ros_domain):
     """Switched at run time pd -> adaptive -> sliding_mode -> adaptive: the estimate published
     after each switch to adaptive starts at theta_hat(0) = the controller's model (the documented
@@ -142,7 +153,10 @@ def test_switch_to_adaptive_restarts_the_estimate_from_the_model(tmp_path, ros_d
     from test_graph_control import spin_until, watch
 
     bag = tmp_path / "bag"
-    ctrl = {"controller": "pd", "reference_mode": "exact"}
+    # the controller's start gate waits for the recorder on its commands, as exo-bringup sets it:
+    # without it, a recorder that discovered the controller late (under load: 0.8 s of commands,
+    # the whole first adaptive stretch) missed what it published before
+    ctrl = {"controller": "pd", "reference_mode": "exact", "wait_command_subscribers": 2}
     with Graph(ros_domain, tmp_path) as g:
         g.start("recorder", bag_dir=str(bag))
         g.start("controller", **ctrl)
@@ -161,6 +175,10 @@ def test_switch_to_adaptive_restarts_the_estimate_from_the_model(tmp_path, ros_d
                 assert fut.result().results[0].successful
 
             spin_until(ex, lambda: len(commands) >= 100, "100 commands of the PD law")
+            # the recorder has the controller's commands on disk, so it has matched the law-state
+            # writer too (created before the commands'): a recorder that discovered the controller
+            # late (under load: the first 0.8-1.1 s of the run) misses what came before
+            spin_until(ex, lambda: recorded(bag, "/exo_controller/commands") > 0, "the recorder's first commands")
             switch("adaptive")
             spin_until(ex, lambda: len(estimates) >= 20, "20 estimates of the adaptive law")
             switch("sliding_mode")

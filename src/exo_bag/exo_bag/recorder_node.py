@@ -49,6 +49,7 @@ from std_msgs.msg import String
 from exo_ros_common.interfaces import (EVENTS, EVENTS_QOS, PROGRESS, PROGRESS_QOS, RECORD_LATCHED_QOS,
                                        RECORD_QOS, STATE, STREAM_QOS)
 from exo_ros_common.messages import time_msg
+from exo_ros_common.topics import is_commands_topic
 from exo_ros_common.node_main import declare_all, run
 
 from .acks import AckPolicy
@@ -75,16 +76,28 @@ BATCH_PERIOD_S = 0.01
 
 def subscription_order(entries: list[str]) -> list[str]:
     """The recorded ``topic=type`` entries in the order they are subscribed: the parameter events
-    first, the rest as configured.
+    first, then the rest as configured, but the topics the nodes' start gates wait on last: a
+    controller's commands, then the states.
 
-    Why: ``/parameter_events`` is volatile (ROS's QoS for it), so a node's change reaches the bag
-    only if that node has already discovered the recorder's reader when it publishes. Discovery
-    announces a participant's readers in the order they were created, reliably and in order, so a
-    node that has matched any later reader of the recorder (the controller's start gate waits
-    for the recorder on its commands: ``wait_command_subscribers``) has matched this one too.
+    Why: the recorder's readers are volatile, so a message reaches the bag only if its publisher
+    has already discovered the reader when it publishes. Discovery announces a participant's
+    readers in the order they were created, reliably and in order, so a node that has matched a
+    later reader of the recorder has matched every earlier one too. The nodes wait for exactly
+    that before their first message: the controller for the recorder on its commands
+    (``wait_command_subscribers``), the plant on the states (``wait_for_topics``). With those
+    readers created last, the controller's parameter events, controller state and law state (the
+    adaptive estimate's first message after a switch was lost once under load, with the
+    law-state reader created after the commands') and the plant's clock are matched by then.
     """
-    first = [e for e in entries if e.partition("=")[0] == PARAMETER_EVENTS]
-    return first + [e for e in entries if e.partition("=")[0] != PARAMETER_EVENTS]
+    def rank(entry: str) -> int:
+        topic = entry.partition("=")[0]
+        if topic == PARAMETER_EVENTS:
+            return 0
+        if is_commands_topic(topic):
+            return 2
+        return 3 if topic == STATE else 1
+
+    return sorted(entries, key=rank)  # stable: as configured within a rank
 
 
 def message_class(type_name: str):

@@ -157,12 +157,15 @@ class Controller(Node):
         self.encoder = (BufferedJointStateEncoder if self.preallocate else JointStateEncoder)(self.joints)
         self._parts = np.empty(18)
         self.direct = None  # the composed plant's direct link (exo_bringup.direct), set by the composition
-        self.cmd_pub = self.create_publisher(JointState, commands_topic(name), STREAM_QOS)
-        # the start gate and the pending state (exo_control.answering, ROS-free)
-        self.queue: StateQueue[bytes] = StateQueue(p["wait_command_subscribers"], self.cmd_pub.get_subscription_count)
+        # the recorded publishers before the commands': discovery announces a participant's writers
+        # in creation order, so a subscriber (the recorder) that has matched the commands writer
+        # and receives commands has matched these too, and misses none of their messages
         self.state_pub = self.create_publisher(JointTrajectory, controller_state_topic(name), STREAM_QOS)
         # a stateful law's state by name (exo_control.law_state: the adaptive estimate)
         self.law_state_pub = self.create_publisher(JointState, law_state_topic(name), STREAM_QOS)
+        self.cmd_pub = self.create_publisher(JointState, commands_topic(name), STREAM_QOS)
+        # the start gate and the pending state (exo_control.answering, ROS-free)
+        self.queue: StateQueue[bytes] = StateQueue(p["wait_command_subscribers"], self.cmd_pub.get_subscription_count)
         self.law_state_due = LawStateSampler(self.state_every)
         self.law_state_encoders: dict[str, JointStateEncoder] = {}
         # liveliness for the lock-step plant (asserted by DDS itself, however busy this node is);

@@ -38,6 +38,12 @@ def commands_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
     return f"/{controller_name}/commands"
 
 
+def is_commands_topic(topic: str) -> bool:
+    """Whether ``topic`` is a controller's commands topic, ``/<controller_name>/commands``."""
+    head, sep, tail = topic.strip("/").partition("/")
+    return bool(head) and sep == "/" and tail == "commands"
+
+
 def controller_state_topic(controller_name: str = DEFAULT_CONTROLLER_NAME) -> str:
     return f"/{controller_name}/controller_state"
 
