@@ -479,12 +479,7 @@ def ablation(args) -> str:
             f"{r.get('missed_periods')} / {r['safe_steps']} / {r.get('latency_ms_p99') or float('nan'):.2f} / "
             f"{r['rmse_deg'] or float('nan'):.3f} / {_steal_pct(r) if _steal_pct(r) is not None else float('nan'):.1f}"
             for r in res[name]))
-    lines.append("")
-    text = "\n".join(lines)
-    print(text)
-    if args.markdown:
-        _write_section(Path(args.markdown), args.label, text)
-    return text
+    return _emit(lines, args)
 
 
 #: ``--period-cpu``: the composed real-time process's CPU is read per thread group; these are
@@ -585,8 +580,12 @@ def period_cpu(args) -> str:
     for name, _ in envs:
         lines.append(f"- {name}: " + "; ".join(f"{r['total']:.0f} / {r['groups'].get('main', 0.0):.0f}; {r['late']}; "
                                                f"{'yes' if r['sustained'] else 'no'}" for r in res[name]))
-    lines.append("")
-    text = "\n".join(lines)
+    return _emit(lines, args)
+
+
+def _emit(lines: list[str], args) -> str:
+    """A section's lines as text: printed, and written into ``--markdown`` under ``--label``."""
+    text = "\n".join(lines + [""])
     print(text)
     if args.markdown:
         _write_section(Path(args.markdown), args.label, text)
