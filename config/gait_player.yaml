@@ -17,6 +17,8 @@ gait_player:
                             # and the controller (exo-bringup: 3, with the recorder: no first sample
                             # lost); real time: phase 0 then
                             # + realtime_lead_s; [""] = no wait (no recorder in the graph)
+    wait_for_recorder: false  # true: also wait for the recorder's /recorder/ready (its readers matched
+                            # every publisher, so no first sample is lost; exo-bringup: true)
     # Real time (issue #20, docs/realtime.md, exo_ros_common.realtime): the process measures; off
     # here, exo-bringup --mode realtime switches them on; outcomes in the player's realtime event.
     rt_measures: false

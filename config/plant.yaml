@@ -45,6 +45,8 @@ plant_simulator:
     # the states (your own controller). exo-bringup passes the full graph's counts (controller and
     # recorder up: exo_sim.plant_params.GRAPH_WAIT).
     wait_for_topics: ["/joint_states=1"]
+    wait_for_recorder: false  # true: also wait for the recorder's /recorder/ready (its readers matched
+                            # every publisher, so no first state or command is lost; exo-bringup: true)
     startup_timeout_s: 60.0 # s
     executor: events        # events (rclpy EventsExecutor) | single
     engine: compiled        # a period's integration: compiled (numba; pelvis held; also the coupled plant's,

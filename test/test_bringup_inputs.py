@@ -164,3 +164,31 @@ def test_model_mismatch_reaches_the_controller_parameters():
     assert "controller_mass_scale" not in ctrl
     assert not any(CONTROLLER[k].check(v) for k, v in ctrl.items() if CONTROLLER[k].check)
     assert not any(k.startswith("controller_") and k != "controller" for k in run_parameters(RunChoices())[CONTROLLER.node])
+
+
+def test_the_recorder_waits_for_every_stream_it_records_and_only_those():
+    """exo-bringup's recorder waits for one publisher of each stream (exo_bag.ready), and the
+    plant and the player wait for its ready; a parameter file that records fewer topics leaves
+    the recorder waiting for those only (it refuses to wait for a topic it does not record)."""
+    from exo_bringup.bringup import _only_recorded
+    from exo_bringup.nodes import PLANT, PLAYER, RECORDER, RunChoices, run_parameters
+
+    p = run_parameters(RunChoices())
+    assert p[PLANT.node]["wait_for_recorder"] and p[PLAYER.node]["wait_for_recorder"]
+    waited = {w.partition("=")[0] for w in p[RECORDER.node]["wait_for_publishers"]}
+    streams = {t for t in (e.partition("=")[0] for e in RECORDER["topics"].default)
+               if t not in ("/exo_sim/events", "/parameter_events")}
+    assert waited == streams
+    coupled = run_parameters(RunChoices(plant_model="coupled"))[RECORDER.node]
+    assert {w.partition("=")[0] for w in coupled["wait_for_publishers"]} == \
+        {e.partition("=")[0] for e in coupled["topics"]} - {"/exo_sim/events", "/parameter_events"}
+    fewer = {"config/recorder.yaml": {RECORDER.node: {"topics": RECORDER["topics"].default}},
+             "extra.yaml": {RECORDER.node: {"topics": ["/joint_states=sensor_msgs/msg/JointState"]}}}
+    rec = dict(p[RECORDER.node])
+    _only_recorded(rec, fewer)
+    assert rec["wait_for_publishers"] == ["/joint_states=1"]
+    rec = dict(p[RECORDER.node])
+    _only_recorded(rec, {"extra.yaml": {RECORDER.node: {"topics": ["/parameter_events=rcl_interfaces/msg/"
+                                                                   "ParameterEvent"]}}})
+    assert rec["wait_for_publishers"] == [""]  # ROS's spelling of an empty list
+    assert not RECORDER.errors({k: v for k, v in p[RECORDER.node].items() if k != "use_sim_time"}, "run")

@@ -16,6 +16,7 @@ import pytest
 
 from exo_analysis.analysis import load_bag
 from exo_bag.reader import read_bag
+from exo_bringup.nodes import recorder_publishers
 from exo_gait_player.default import default_reference
 from exo_sim.stepping import EndReason
 
@@ -41,7 +42,7 @@ def recording(bag):
 
 def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_domain):
     """Lock-step, the four nodes started one by one with their config files (as ros2 run users
-    do), both cores busy: the recorder is paused for 3 s mid-run (SIGSTOP / SIGCONT), the gait
+    do, with the start gates exo-bringup sets), both cores busy: the recorder is paused for 3 s mid-run (SIGSTOP / SIGCONT), the gait
     player (which published its whole plan at once: lookahead_s 10) is killed mid-run. Every
     state the plant published is in the bag, each once, in order; every command and controller
     state too; the recorder reports nothing lost."""
@@ -52,10 +53,14 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
     loops = busy_loops()
     try:
         with Graph(ros_domain, tmp_path) as g:
-            g.start("recorder", bag_dir=str(bag))
+            # losing nothing from the first message on, as exo-bringup runs them: the recorder
+            # announces when its readers matched every stream's publisher, the plant and the player
+            # wait for that, the controller for the recorder on its commands (a writer's match
+            # alone lost the first 792 commands once, on a busy machine: exo_bag.ready)
+            g.start("recorder", bag_dir=str(bag), wait_for_publishers=recorder_publishers(coupled=False))
             g.wait_log("recorder", "recording ")  # subscribed before anyone publishes
-            g.start("controller")
-            g.start("player", cycles=cycles, lookahead_s=10.0)
+            g.start("controller", wait_command_subscribers=2)
+            g.start("player", cycles=cycles, lookahead_s=10.0, wait_for_recorder=True)
             acks = []
             with client_node(ros_domain, "test_watch") as (node, ex):
                 from exo_ros_common.interfaces import RECORD_QOS
@@ -72,7 +77,7 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
 
                 spin_until(lambda: sub.get_publisher_count() >= 1, "the test to hear the recorder")
                 # a small window: the plant meets it within the pause however slow the machine is
-                g.start("plant", record_timeout_s=60.0, record_window_steps=50)
+                g.start("plant", record_timeout_s=60.0, record_window_steps=50, wait_for_recorder=True)
 
                 spin_until(lambda: acks and acks[-1] >= 300_000_000, "0.3 s of states recorded")
                 g.stop("player", signal.SIGKILL)                 # the player dies mid-run
@@ -111,6 +116,57 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
     fin = [e for e in load_bag(bag).events if e["event"] == "finished"][-1]
     assert fin["flow_control"] and fin["recorder_waits"] >= 1 and fin["recorder_wait_s"] > 0
     assert fin["safe_steps"] == 0 and fin["steps"] == n
+
+
+def test_the_recorder_is_ready_once_its_readers_matched_and_then_nothing_is_lost(tmp_path, ros_domain):
+    """The recorder announces /recorder/ready only once its own reader has matched the publisher
+    it was told to expect (not when the publisher's writer has matched the reader: the other side
+    of the match, discovered on its own and seen up to 1.1 s apart on a busy machine). A publisher
+    that then waits for both sides loses none of a burst sent at once, with both cores busy."""
+    from sensor_msgs.msg import JointState, TimeReference
+
+    from exo_ros_common.interfaces import READY_QOS, RECORDER_READY, STREAM_QOS
+
+    bag = tmp_path / "bag"
+    n = 2000
+    loops = busy_loops()
+    try:
+        with Graph(ros_domain, tmp_path) as g:
+            g.start("recorder", bag_dir=str(bag), wait_for_publishers=["/joint_states=1"])
+            with client_node(ros_domain, "test_ready") as (node, ex):
+                ready = []
+                sub = node.create_subscription(TimeReference, RECORDER_READY, ready.append, READY_QOS)
+
+                def spin_until(pred, what):
+                    t0 = time.monotonic()
+                    while not pred():
+                        assert time.monotonic() - t0 < DEADLINE_S, f"timed out waiting for {what}"
+                        ex.spin_once(timeout_sec=0.05)
+
+                spin_until(lambda: sub.get_publisher_count() >= 1, "the recorder's ready publisher")
+                assert not ready  # (no publisher of the states exists yet: it cannot be ready)
+                created_ns = time.time_ns()
+                pub = node.create_publisher(JointState, "/joint_states", STREAM_QOS)
+                spin_until(lambda: ready and pub.get_subscription_count() >= 1, "the recorder's ready")
+                stamp = ready[0].header.stamp
+                assert stamp.sec * 10 ** 9 + stamp.nanosec >= created_ns  # ready only after the publisher
+                for k in range(n):  # at once: no message waits for anything
+                    msg = JointState(name=["a"], position=[float(k)])
+                    msg.header.stamp.nanosec = k
+                    pub.publish(msg)
+                from rclpy.duration import Duration
+
+                assert pub.wait_for_all_acked(Duration(seconds=DEADLINE_S))
+            assert g.stop("recorder")[0] == 0
+    finally:
+        for p in loops:
+            p.kill()
+            p.wait()
+    js = read_bag(bag)["/joint_states"]
+    np.testing.assert_array_equal(js.stamp_ns, np.arange(n))  # every message, once, in order
+    rec = recording(bag)
+    assert rec["topics"]["/joint_states"] == {"received": n, "lost": 0}
+    assert rec["ready_after_s"] > 0
 
 
 def test_losses_are_counted_from_sequence_numbers(tmp_path, ros_domain):

@@ -22,6 +22,10 @@ Losing nothing:
   lose messages by nature) is written at the end into the bag (MCAP metadata ``exo_recording``,
   ``custom_data.recording_json`` of metadata.yaml, and a ``recording`` event on
   ``/exo_sim/events`` inside the bag), and printed;
+- it announces on ``/recorder/ready`` (latched) once its own readers have matched the
+  publishers it must hear (``wait_for_publishers``, and every one it has discovered): the plant
+  and the gait player wait for it (``wait_for_recorder``) before their first message, as a
+  writer's match does not mean the reader has matched (:mod:`exo_bag.ready`);
 - on SIGINT / SIGTERM it takes what is still queued (up to ``drain_timeout_s``), then finishes
   the file; after a SIGKILL everything written more than ``flush_period_s`` earlier is on disk
   and ``exo-analyze`` (or :func:`exo_bag.recovery.recover_bag`) reads it back.
@@ -46,13 +50,16 @@ from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import String
 
-from exo_ros_common.interfaces import (EVENTS, EVENTS_QOS, PROGRESS, PROGRESS_QOS, RECORD_LATCHED_QOS,
-                                       RECORD_QOS, STATE, STREAM_QOS)
+from exo_dynamics.errors import ParameterError
+from exo_ros_common.interfaces import (EVENTS, EVENTS_QOS, PROGRESS, PROGRESS_QOS, READY_QOS, RECORD_LATCHED_QOS,
+                                       RECORD_QOS, RECORDER_READY, STATE, STREAM_QOS)
 from exo_ros_common.messages import time_msg
 from exo_ros_common.topics import is_commands_topic
 from exo_ros_common.node_main import declare_all, run
+from exo_ros_common.params import parse_topic_counts
 
 from .acks import AckPolicy
+from .ready import Readiness, unknown_topics
 from .recorder_params import RECORDER
 from .take import BatchTaker
 from .writer import BagWriter
@@ -128,6 +135,13 @@ class Recorder(Node):
         settings = p["settings_json"]
         self.progress_every = p["progress_every_n"]
         self.drain_timeout = p["drain_timeout_s"]
+        entries = subscription_order(p["topics"])
+        self.recorded = [(e.partition("=")[0], e.partition("=")[2]) for e in entries]
+        expected = dict(parse_topic_counts(p["wait_for_publishers"], allow_empty=True))
+        unknown = unknown_topics(expected, [t for t, _ in self.recorded])
+        if unknown:
+            raise ParameterError(f"wait_for_publishers: expected topics of 'topics' (the recorded ones), "
+                                 f"got {unknown}")
         from exo_ros_common import stop
 
         stop.set_grace(self.drain_timeout + 10.0)  # finishing a large bag takes a while
@@ -135,15 +149,16 @@ class Recorder(Node):
         self.writer = BagWriter(bag_dir, compression=p["compression"], flush_period_s=p["flush_period_s"],
                                 settings={**json.loads(settings), "settings_json": settings})
         self.bag_dir = bag_dir
+        self.readiness = Readiness(expected, time.monotonic())  # exo_bag.ready
         self.taker = BatchTaker(self)
         self.channels: list[int] = []
+        self.qos = []
         self.state_index = None
-        entries = subscription_order(p["topics"])
-        for entry in entries:
-            topic, _, type_name = entry.partition("=")
+        for topic, type_name in self.recorded:
             offered = _LATCHED.get(topic, STREAM_QOS)
             self.channels.append(self.writer.add_topic(topic, type_name, [offered]))
             qos = RECORD_LATCHED_QOS if topic in _LATCHED else RECORD_QOS
+            self.qos.append(qos)
             index = self.taker.subscribe(topic, message_class(type_name), qos)
             if topic == STATE:
                 self.state_index = index
@@ -151,6 +166,7 @@ class Recorder(Node):
         self.events_channel = None if self.events_index is None else self.channels[self.events_index]
         self.described: dict[str, dict] = {}
         self.progress_pub = self.create_publisher(TimeReference, PROGRESS, PROGRESS_QOS)
+        self.ready_pub = self.create_publisher(TimeReference, RECORDER_READY, READY_QOS)
         self.acks = AckPolicy(self.progress_every, PROGRESS_PERIOD_S, time.monotonic())  # exo_bag.acks
         self.next_batch = 0.0
         self.get_logger().info(f"recording {len(self.channels)} topics to {bag_dir}")
@@ -170,8 +186,34 @@ class Recorder(Node):
                 self.acks.written(stamp)
             elif index == self.events_index:
                 self._note_event(data)
+        if not self.readiness.ready:
+            self._check_ready()
         self._acknowledge()
         return len(batch)
+
+    def _check_ready(self) -> None:
+        """Announce on ``/recorder/ready`` once the readers have matched every publisher they must
+        hear (:class:`exo_bag.ready.Readiness`); until then, say which once in a while."""
+        from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+        discovered = []
+        for (topic, type_name), qos in zip(self.recorded, self.qos):
+            n = 0
+            for info in self.get_publishers_info_by_topic(topic):
+                if (info.topic_type == type_name
+                        and qos_check_compatible(info.qos_profile, qos)[0] is not QoSCompatibility.ERROR):
+                    n += 1
+            discovered.append(n)
+        now = time.monotonic()
+        if self.readiness.check(now, [t for t, _ in self.recorded], self.taker.publisher_counts(), discovered):
+            msg = TimeReference(source=str(self.bag_dir))
+            msg.header.stamp = msg.time_ref = time_msg(time.time_ns())
+            self.ready_pub.publish(msg)
+            self.get_logger().info(f"ready: every publisher matched, {self.readiness.ready_after_s:.3f} s "
+                                   f"after the start")
+        else:
+            self.get_logger().info(f"waiting for publishers: {', '.join(map(str, self.readiness.waiting))}",
+                                   throttle_duration_sec=5.0)
 
     def _note_event(self, data: bytes) -> None:
         """Keep the events that describe the run (the desired stream's) for the bag's metadata."""
@@ -216,13 +258,14 @@ class Recorder(Node):
         losses = self.taker.losses()
         lost = {t: c["lost"] for t, c in losses.items() if c["lost"]}
         summary = {"event": "recording", "t_s": 0.0, "bag": str(self.bag_dir), "topics": losses,
-                   "lost_total": sum(lost.values())}
+                   "lost_total": sum(lost.values()), "ready_after_s": self.readiness.ready_after_s}
         if self.events_channel is not None:  # into the bag's own event stream, for exo-analyze
             from rclpy.serialization import serialize_message
 
             self.writer.write(self.events_channel, serialize_message(String(data=json.dumps(summary))),
                               time.time_ns())
-        self.writer.close(final_metadata={"topics": losses, "lost_total": summary["lost_total"], **self.described})
+        self.writer.close(final_metadata={"topics": losses, "lost_total": summary["lost_total"],
+                                          "ready_after_s": summary["ready_after_s"], **self.described})
         self.taker.destroy()
         received = {t: c["received"] for t, c in losses.items()}
         # stderr, not the ROS logger: the context may already be shut down

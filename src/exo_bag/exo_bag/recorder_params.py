@@ -4,7 +4,7 @@ one table). Defaults and units as in ``config/recorder.yaml``."""
 from __future__ import annotations
 
 from exo_ros_common.topics import DEFAULT_TOPICS
-from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, one_of
+from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, one_of, topic_counts
 
 
 def _topics_check(v):
@@ -32,6 +32,9 @@ RECORDER = NodeParameters(
         ParamSpec("bag_dir", "", "bag directory to create; empty = bags/rosbag2_<date>-<time>"),
         ParamSpec("topics", [f"{t}={ty}" for t, ty in DEFAULT_TOPICS.items()],
                   "topic=pkg/msg/Type entries to record", _topics_check),
+        ParamSpec("wait_for_publishers", [""], "/topic=count: publishers the readers must have matched before "
+                  "the recorder announces it is ready on /recorder/ready (besides every matchable publisher it "
+                  "has discovered); exo-bringup: its graph's streams; [\"\"] = none", topic_counts(allow_empty=True)),
         ParamSpec("settings_json", "{}", "run settings to store in the bag (a JSON object)", _json_object),
         ParamSpec("flush_period_s", 0.5, "longest time a received message stays only in memory, s",
                   number(lo=0.01, hi=60.0, unit="s")),

@@ -122,6 +122,11 @@ class BatchTaker:
         """Per topic: ``received`` and ``lost`` (from sequence numbers)."""
         return {t: {"received": tr.received, "lost": tr.lost} for t, tr in zip(self.topics, self.trackers)}
 
+    def publisher_counts(self) -> list[int]:
+        """Per subscription, in order: the publishers its reader has matched (the reader's side of
+        each match, :mod:`exo_bag.ready`)."""
+        return [h.get_publisher_count() for h in self._subs]
+
     def destroy(self) -> None:
         for h in self._subs:
             h.destroy_when_not_in_use()

@@ -230,6 +230,18 @@ def _overrides(args, controller: str, bag_dir: Path) -> dict[str, dict]:
         plant_model=args.plant_model, human_file=str(args.human_file or "")))
 
 
+def _only_recorded(recorder: dict, files: dict) -> None:
+    """Keep of the recorder's ``wait_for_publishers`` the topics it records, as the parameter
+    files leave them (a ``--params-file`` may record fewer topics: the recorder would refuse to
+    wait for one it does not record)."""
+    topics = RECORDER["topics"].default
+    for sections in files.values():
+        topics = sections.get(RECORDER.node, {}).get("topics", topics)
+    recorded = {str(e).partition("=")[0] for e in recorder.get("topics", topics)}
+    recorder["wait_for_publishers"] = [w for w in recorder["wait_for_publishers"]
+                                       if w.partition("=")[0] in recorded] or [""]
+
+
 def _mismatch(args):
     """The controller's model mismatch of the command line (exo_control.mismatch.ModelMismatch)."""
     from exo_control.mismatch import ModelMismatch
@@ -382,6 +394,7 @@ def run_graph(controller: str, bag_dir: Path, args, files: dict, log_dir: Path, 
         # up, so that a real-time phase 0 (now + --realtime-lead) is counted from then
         overrides = _overrides(args, controller, bag_dir)
         overrides["recorder"]["settings_json"] = settings
+        _only_recorded(overrides["recorder"], files)
         run_params.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in overrides.items()},
                                              sort_keys=False))
 

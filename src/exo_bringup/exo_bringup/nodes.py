@@ -144,6 +144,20 @@ class RunChoices:
 REALTIME_LOOKAHEAD_S = 0.1
 
 
+def recorder_publishers(coupled: bool) -> list[str]:
+    """The recorder's ``wait_for_publishers`` for exo-bringup's graph: one publisher of each stream
+    (the player's desired samples; the plant's clock, states and, coupled, the human topics; the
+    controller's commands, controller state and law state). The events and parameter events have
+    several publishers: their latched history, or what the recorder discovers, covers them."""
+    from exo_ros_common.topics import (CLOCK, DESIRED, STATE, commands_topic, controller_state_topic,
+                                       human_topics, law_state_topic)
+
+    topics = [DESIRED, CLOCK, STATE, commands_topic(), controller_state_topic(), law_state_topic()]
+    if coupled:
+        topics += list(human_topics())
+    return [f"{t}=1" for t in topics]
+
+
 def run_parameters(c: RunChoices) -> dict[str, dict]:
     """The run's parameters as ``{node name: {parameter: value}}``: the last parameter file of
     every node, after its ``config/<node>.yaml``."""
@@ -205,7 +219,11 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
         ctrl["torque_limit"] = [float(x) for x in c.torque_limit_nm]
     if not lockstep:  # the controller's process measures too (exo_ros_common.realtime; the plant's follow its mode)
         ctrl["rt_measures"] = True
-    recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10}
+    recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10,
+                "wait_for_publishers": recorder_publishers(c.plant_model != "rigid")}
     if recorder_topics is not None:
         recorder["topics"] = recorder_topics
+    # no first message before the recorder's readers have matched it (exo_bag.ready): the plant's
+    # first state (and so the controller's first command) and the player's first sample
+    plant["wait_for_recorder"] = player["wait_for_recorder"] = True
     return {RECORDER.node: recorder, PLAYER.node: player, CONTROLLER.node: ctrl, PLANT.node: plant}

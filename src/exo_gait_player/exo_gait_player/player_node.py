@@ -11,7 +11,8 @@
   :mod:`exo_gait_player.stream`).
 
 The run starts once every ``wait_for_topics`` entry has its subscribers (so the first samples
-reach the recorder, the controller and the plant): in simulated time phase 0 is
+reach the recorder, the controller and the plant) and, with ``wait_for_recorder``, the recorder
+has said its readers matched every publisher (:mod:`exo_ros_common.recorder_gate`): in simulated time phase 0 is
 ``start_time_s`` and the first ``lookahead_s`` of samples go out at once; on the wall clock phase
 0 is then + ``realtime_lead_s``. Parameters: :data:`exo_gait_player.player_params.PLAYER`
 (``config/gait_player.yaml``).
@@ -32,6 +33,7 @@ from exo_dynamics.joints import JOINT_NAMES
 from exo_ros_common.interfaces import CLOCK, CLOCK_QOS, DESIRED, EVENTS, EVENTS_QOS, STREAM_QOS
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common.params import parse_topic_counts
+from exo_ros_common.recorder_gate import RecorderGate
 from exo_ros_common.wire import JointStateEncoder
 
 from .player_params import PLAYER
@@ -56,6 +58,7 @@ class GaitPlayer(Node):
                                 reference_file=path, speed_m_s=None if path else speed)
         self.wall = not self.get_parameter("use_sim_time").value
         self.wait_for = parse_topic_counts(p["wait_for_topics"], allow_empty=True)
+        self.recorder_gate = RecorderGate(self, p["wait_for_recorder"])  # exo_ros_common.recorder_gate
         self.epoch_ns: int | None = None
         if not (start <= 0 and self.wall):  # a given phase 0 (simulated time: 0 is the clock's start)
             if self.wall and start < time.time():
@@ -108,6 +111,8 @@ class GaitPlayer(Node):
 
     def on_ready_check(self) -> None:
         missing = [f"{t}={c}" for t, c in self.wait_for if self._count(t) < c]
+        if self.recorder_gate.missing:  # wait_for_recorder: the recorder's readers matched everyone
+            missing.append(self.recorder_gate.missing)
         if missing:
             self.get_logger().info(f"waiting for subscribers before the run: {missing}",
                                    throttle_duration_sec=5.0)

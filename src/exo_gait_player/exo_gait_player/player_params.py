@@ -3,7 +3,7 @@ this one table). Defaults and units as in ``config/gait_player.yaml``."""
 
 from __future__ import annotations
 
-from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, topic_counts
+from exo_ros_common.params import NodeParameters, ParamSpec, integer, number, topic_counts, wait_for_recorder_spec
 from exo_ros_common.realtime import parameter_specs as realtime_specs
 
 
@@ -29,6 +29,7 @@ PLAYER = NodeParameters(
                   "before the run starts (own topics: matched subscriptions), so that the first samples "
                   "reach the plant and the controller (exo-bringup: 3, the recorder too); wall-clock runs: phase 0 = then + realtime_lead_s; [''] = none",
                   topic_counts(allow_empty=True)),
+        wait_for_recorder_spec(),
         # real time (issue #20; exo_ros_common.realtime): the desired stream is part of the loop (a
         # late sample stops the controller's answers); off by default, exo-bringup --mode realtime
         # switches it on, below the plant's and the controller's priority

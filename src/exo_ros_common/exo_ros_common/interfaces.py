@@ -8,6 +8,7 @@ Graph (lock-step, simulated time)::
     controller --/<name>/controller_state (JointTrajectory: reference, feedback, error, output)
     player, plant, controller --/exo_sim/events (String, JSON)--> recorder
     recorder --/recorder/progress (TimeReference: newest state written)--> plant (flow control)
+    recorder --/recorder/ready (TimeReference, latched: its readers matched)--> plant, player (start)
     controller --/<name>/alive (Empty, one latched message; DDS liveliness)--> plant
 
 Queues: publishers keep the last 1,000 messages for reliable delivery; the recorder subscribes
@@ -57,7 +58,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 
 from .frames import Frame  # noqa: F401
 from .topics import (CLOCK, DEFAULT_CONTROLLER_NAME, DEFAULT_TOPICS, DESIRED, EVENTS,  # noqa: F401
-                     PROGRESS, STATE, commands_topic, controller_alive_topic, controller_state_topic)
+                     PROGRESS, RECORDER_READY, STATE, commands_topic, controller_alive_topic,
+                     controller_state_topic)
 
 #: Publishers of the streams: reliable, the last 1,000 messages kept for a slow subscriber.
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -82,6 +84,12 @@ RECORD_LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=Reli
 #: the newest state written, ``source`` = the bag): the lock-step plant's flow control.
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: The recorder's ready on RECORDER_READY (sensor_msgs/TimeReference: ``header.stamp`` = when its
+#: readers had matched every publisher they must hear, ``source`` = the bag): one message, latched,
+#: so a node that matches the recorder later still gets it (exo_bag.ready).
+READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Events (few, none may be lost, late joiners get them): the desired stream's description, start,
 #: timeouts, divergence, law switches.

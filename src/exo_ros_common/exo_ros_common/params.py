@@ -302,6 +302,14 @@ def topic_counts(allow_empty: bool = False) -> Check:
     return check
 
 
+def wait_for_recorder_spec() -> ParamSpec:
+    """The ``wait_for_recorder`` parameter, the same for every node that has it
+    (:mod:`exo_ros_common.recorder_gate`)."""
+    return ParamSpec("wait_for_recorder", False, "start only once the recorder has announced on /recorder/ready "
+                     "that its readers matched every publisher (no first message lost to a reader that had not "
+                     "matched yet); exo-bringup: true; false: a graph without a recorder")
+
+
 def permutation_of(names: Sequence[str], what: str = "joints") -> Check:
     """The given names, each once, in any order."""
     names = list(names)

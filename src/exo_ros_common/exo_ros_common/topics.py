@@ -10,6 +10,9 @@ STATE = "/joint_states"
 CLOCK = "/clock"
 EVENTS = "/exo_sim/events"
 PROGRESS = "/recorder/progress"
+#: The recorder's announcement that its readers have matched the publishers it must hear
+#: (sensor_msgs/TimeReference, latched; exo_bag.ready).
+RECORDER_READY = "/recorder/ready"
 DEFAULT_CONTROLLER_NAME = "exo_controller"
 #: The coupled plant's human joint states (sensor_msgs/JointState; exo_sim.human_topics).
 HUMAN_STATE = "/exo_sim/human_joint_states"

@@ -26,7 +26,8 @@ first sample, or its own reference without a stream), is :class:`exo_sim.startup
 every topic of ``wait_for_topics`` has its subscribers (in lock-step also a publisher of the
 commands matched: the hand-shake's first answer cannot be lost; by default someone listening to the
 states: a lone plant driven by a user's own controller starts with its defaults; exo-bringup
-passes the full graph's counts, :data:`exo_sim.plant_params.GRAPH_WAIT`), the first sample has
+passes the full graph's counts, :data:`exo_sim.plant_params.GRAPH_WAIT`, and ``wait_for_recorder``:
+the recorder's own readers have matched every publisher, :mod:`exo_bag.ready`), the first sample has
 arrived and the run's length is known (``duration_s``, else the ``desired_stream`` event's cycles;
 without a stream: until stopped). It ends at the first
 control period at or after that length (the last 100 Hz sample of the cycles at least one control
@@ -89,6 +90,7 @@ from exo_ros_common.interfaces import (ALIVE_QOS, CLOCK, CLOCK_QOS, CONTROL_QOS,
 from exo_ros_common.messages import NameMap, all_finite, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common import realtime
+from exo_ros_common.recorder_gate import RecorderGate
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 from exo_ros_common.wire_buffer import BufferedJointStateEncoder
 
@@ -231,6 +233,7 @@ class PlantSimulator(Node):
         self.create_subscription(Empty, controller_alive_topic(p["controller_name"]), lambda _msg: None, ALIVE_QOS,
                                  event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
         self.create_subscription(TimeReference, PROGRESS, self.on_progress, PROGRESS_QOS)
+        self.recorder_gate = RecorderGate(self, p["wait_for_recorder"])  # exo_ros_common.recorder_gate
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog = self.create_timer(0.02, self.on_watchdog, clock=self.wall)
         self.pace_at: float | None = None  # monotonic s of the next pacing tick (spin), None: not pacing
@@ -434,6 +437,8 @@ class PlantSimulator(Node):
         if self.mode is Mode.LOCKSTEP and self.cmd_sub.get_publisher_count() < 1:
             # the hand-shake needs the first answer: a publisher of the commands matched to us
             missing.append(f"a publisher of {self.cmd_topic}")
+        if self.recorder_gate.missing:  # wait_for_recorder: the recorder's readers matched everyone
+            missing.append(self.recorder_gate.missing)
         return missing
 
     def _calibrate(self) -> Calibration:

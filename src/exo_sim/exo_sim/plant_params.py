@@ -4,7 +4,7 @@ read this one table). Defaults and units as in ``config/plant.yaml``."""
 from __future__ import annotations
 
 from exo_dynamics.joints import JOINT_NAMES
-from exo_ros_common.params import (NodeParameters, ParamSpec, integer, number, one_of,
+from exo_ros_common.params import (NodeParameters, ParamSpec, integer, number, one_of, wait_for_recorder_spec,
                                    parse_topic_counts, topic_counts, vector)
 from exo_ros_common.realtime import parameter_specs as realtime_specs
 
@@ -101,6 +101,7 @@ PLANT = NodeParameters(
         ParamSpec("controller_name", "exo_controller", "topic prefix of the commands: /<name>/commands"),
         ParamSpec("wait_for_topics", DEFAULT_WAIT, "topic=count: subscriber counts to wait for before starting",
                   topic_counts()),
+        wait_for_recorder_spec(),
         ParamSpec("startup_timeout_s", 60.0, "give up waiting for the reference and the subscribers, s",
                   number(lo=0.0, lo_open=True, unit="s")),
         ParamSpec("executor", "events", "events (rclpy EventsExecutor) | single", one_of("events", "single")),
