@@ -265,6 +265,14 @@ def _log_dir(p) -> "Path":
     return Path(first.split("logs in ")[1].strip())
 
 
+def _pids(logs) -> dict | None:
+    """exo-bringup's ``<law>_pids.txt`` (node=PID lines, written once every process is started)."""
+    files = list(logs.glob("*_pids.txt"))
+    text = files[0].read_text() if files else ""
+    pids = {k: int(v) for k, _, v in (line.partition("=") for line in text.split()) if v.isdigit()}
+    return pids if {"gait_player", "exo_controller"} <= set(pids) and text.endswith("\n") else None
+
+
 def test_bringup_stops_in_order_on_sigterm_and_every_bag_is_finished(tmp_path, ros_domain):
     p = _bringup(tmp_path, ros_domain, "--controller", "pd", "ct", "--cycles", "20", "--separate")
     try:
@@ -301,17 +309,26 @@ def test_controller_death_under_bringup_lets_the_plant_finish_on_safe_torque(tmp
         logs = _log_dir(p)
         commands = []
         with client_node(ros_domain, "test_watch") as (node, ex):   # subscribes only: not a foreign graph
-            node.create_subscription(JointState, "/exo_controller/commands", commands.append,
-                                     qos_profile_sensor_data)
+            sub = node.create_subscription(JointState, "/exo_controller/commands", commands.append,
+                                           qos_profile_sensor_data)
+            # the run must not be over before this client hears the controller (a 2-cycle run took
+            # less than this client's discovery once, under load): the gait player is held before
+            # its first sample (it waits for the recorder's readiness first, seconds after its
+            # start) until the client's subscription has matched the commands' publisher
+            pids = wait_for(lambda: _pids(logs), "the nodes' PIDs")
+            os.kill(pids["gait_player"], signal.SIGSTOP)
+            try:
+                wait_for(lambda: ex.spin_once(timeout_sec=0.02) or sub.get_publisher_count() >= 1,
+                         "this client to match the controller's commands")
+            finally:
+                os.kill(pids["gait_player"], signal.SIGCONT)
 
             def answering():   # the controller has answered: it dies mid-run, not before its first answer
                 ex.spin_once(timeout_sec=0.02)
                 return len(commands) >= 50
 
             wait_for(answering, "the controller's answers")
-        pid = int([x for x in open(logs / "ct_pids.txt").read().split() if x.startswith("exo_controller=")][0]
-                  .split("=")[1])
-        os.kill(pid, signal.SIGKILL)
+        os.kill(_pids(logs)["exo_controller"], signal.SIGKILL)
         out, _ = p.communicate(timeout=DEADLINE_S)
     finally:
         if p.poll() is None:
