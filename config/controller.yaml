@@ -84,4 +84,4 @@ exo_controller:
     rt_mlockall: true
     rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default
-    rt_preallocate: true    # the command's parts in buffers allocated before the loop
+    rt_preallocate: true    # the command's parts and bytes and the controller state's bytes in buffers allocated before the loop

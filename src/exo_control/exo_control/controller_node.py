@@ -89,6 +89,7 @@ from exo_ros_common import realtime
 from exo_ros_common.topics import law_state_topic
 from exo_ros_common.wire import JointStateDecoder, JointStateEncoder
 from exo_ros_common.wire_buffer import BufferedJointStateEncoder
+from exo_ros_common.wire_trajectory import JointTrajectoryEncoder, controller_state_layout
 
 from .answering import StateQueue
 from .controller_params import CONTROLLER
@@ -152,9 +153,13 @@ class Controller(Node):
         self.retry = None
         self.counts = dict(bad_states=0, rejected_samples=0)
         self.event_pub = self.create_publisher(String, EVENTS, EVENTS_QOS)
-        # allocate before the loop (issue #20): the command's bytes and its three parts' buffer
+        # allocate before the loop (issue #20): the command's bytes, its three parts' buffer and
+        # the controller state's bytes (else: the rclpy message of _state_msg, the reference path)
         self.preallocate = bool(p["rt_preallocate"])
         self.encoder = (BufferedJointStateEncoder if self.preallocate else JointStateEncoder)(self.joints)
+        self.state_encoder = (JointTrajectoryEncoder(self.joints, controller_state_layout(len(self.joints)),
+                                                     index=self.order, source_size=len(JOINT_NAMES))
+                              if self.preallocate else None)
         self._parts = np.empty(18)
         self.direct = None  # the composed plant's direct link (exo_bringup.direct), set by the composition
         # the recorded publishers before the commands': discovery announces a participant's writers
@@ -207,7 +212,7 @@ class Controller(Node):
         view = self.decoder.decode(JointStateEncoder(JOINT_NAMES).encode(0, z, z, z, ""))
         self.names.pick_arrays(view.names, view.position, view.velocity)
         self.encoder.encode(0, (), (), z[self.order], "")
-        self._state_msg(time_msg(0), 0.0, (z, z, z), z, z, z, (z, z))
+        self._controller_state(0, 0.0, (z, z, z), z, z, z, (z, z))
 
     def event(self, kind: str, **data) -> None:
         self.event_pub.publish(String(data=json.dumps({"event": kind, **data})))
@@ -325,7 +330,7 @@ class Controller(Node):
             self.direct.command(data)
         self.answered += 1
         if (self.answered - 1) % self.state_every == 0:
-            self.state_pub.publish(self._state_msg(time_msg(ns), t, (q_d, qd_d, qdd_d), qa, qda, tau, parts))
+            self.state_pub.publish(self._controller_state(ns, t, (q_d, qd_d, qdd_d), qa, qda, tau, parts))
         if self.law_state_due.due(self.answered):
             self._publish_law_state(ns, used)
 
@@ -349,15 +354,32 @@ class Controller(Node):
             if self.direct is not None:
                 self.direct.flush()
 
+    def _controller_state(self, ns: int, t: float, desired, qa, qda, tau, parts) -> bytes | JointTrajectory:
+        """The controller state for the state stamped ``ns``: its bytes (``rt_preallocate``) or
+        the rclpy message (the reference path)."""
+        if self.state_encoder is not None:
+            return self._state_bytes(ns, t, desired, qa, qda, tau, parts)
+        return self._state_msg(time_msg(ns), t, desired, qa, qda, tau, parts)
+
+    def _state_bytes(self, ns: int, t: float, desired, qa, qda, tau, parts) -> bytes:
+        """:meth:`_state_msg`'s message serialized by ``state_encoder``
+        (:class:`exo_ros_common.wire_trajectory.JointTrajectoryEncoder`, laid out before the loop;
+        the same message: ``test/test_wire_trajectory.py``). Arrays in the model's joint order,
+        (6,); ``ns``: the state's stamp."""
+        q_d, qd_d, qdd_d = desired
+        return self.state_encoder.encode(ns, _from_start_ns(t), (q_d, qd_d, qdd_d, qa, qda, q_d - qa, qd_d - qda,
+                                                                 tau, parts[0], parts[1]))
+
     def _state_msg(self, stamp, t, desired, qa, qda, tau, parts) -> JointTrajectory:
         """The controller state (exo_ros_common.interfaces): reference, feedback, error, output,
-        then the output's feed-forward and feedback parts (``parts``: (ff, fb), N m)."""
+        then the output's feed-forward and feedback parts (``parts``: (ff, fb), N m), as an rclpy
+        message (the reference path of :meth:`_state_bytes`)."""
         q_d, qd_d, qdd_d = desired
         o = self.order
         out = JointTrajectory()
         out.header.stamp = stamp
         out.joint_names = self.joints
-        sec, nanosec = divmod(max(0, int(round(t * 1e9))), 1_000_000_000)
+        sec, nanosec = divmod(_from_start_ns(t), 1_000_000_000)
         points = [JointTrajectoryPoint(positions=q_d[o].tolist(), velocities=qd_d[o].tolist(),
                                        accelerations=np.asarray(qdd_d)[o].tolist()),
                   JointTrajectoryPoint(positions=qa[o].tolist(), velocities=qda[o].tolist()),
@@ -379,6 +401,12 @@ class Controller(Node):
         self.event("controller_summary", answered=self.answered, reference_mode=self.mode.value, **self.counts, **extra,
                    superseded_states=self.queue.superseded,
                    held_states=self.follower.held, unanswered_states=self.follower.unanswered)
+
+
+def _from_start_ns(t: float) -> int:
+    """A controller state's ``time_from_start``, ns: the reference time ``t`` (s), 0 before
+    the stream's first sample."""
+    return max(0, int(round(t * 1e9)))
 
 
 def main(args=None) -> int:

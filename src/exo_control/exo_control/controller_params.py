@@ -89,8 +89,9 @@ CONTROLLER = NodeParameters(
         # real time (issue #20 item 3; exo_ros_common.realtime): the controller does not know the loop's
         # mode, so off by default; exo-bringup switches it on in real time
         *realtime_specs(on_by_default=False, fifo_priority=50),
-        ParamSpec("rt_preallocate", True, "hot path: the command's parts in buffers allocated before the loop "
-                  "(false: new arrays per state, as before issue #20)", read_only=True),
+        ParamSpec("rt_preallocate", True, "hot path: the command's parts, the command's bytes and the "
+                  "controller state's bytes in buffers allocated before the loop (false: new arrays per state "
+                  "and the controller state as an rclpy message, as before issue #20)", read_only=True),
     ))
 
 
