@@ -61,8 +61,11 @@ def separate_bags(tmp_path_factory):
 
 def test_composed_graph_records_the_separate_graphs_run(composed_bags, separate_bags):
     """Every state, command, controller state, clock and desired sample of the composed CT run
-    equals the separate-process run's (bit for bit: the same arithmetic on the same inputs)."""
-    composed, separate = read_bag(composed_bags["ct"]), read_bag(separate_bags["ct"])
+    equals the separate-process run's (bit for bit: the same arithmetic on the same inputs; the
+    controller states' serialized bytes too, padding included: exo_ros_common.wire_trajectory)."""
+    cs = "/exo_controller/controller_state"
+    composed, separate = (read_bag(composed_bags["ct"], raw_topics=[cs]),
+                          read_bag(separate_bags["ct"], raw_topics=[cs]))
     assert composed.summary.complete and separate.summary.complete
     for topic in STEP_TOPICS:
         assert composed.summary.topics[topic].message_count == separate.summary.topics[topic].message_count, topic
@@ -71,6 +74,7 @@ def test_composed_graph_records_the_separate_graphs_run(composed_bags, separate_
         np.testing.assert_array_equal(a.stamp_ns, b.stamp_ns)
         for field in ("position", "velocity", "effort"):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=f"{topic} {field}")
+    assert [d for _, d in composed.raw[cs]] == [d for _, d in separate.raw[cs]]
     kinds = {e["event"] for e in load_bag(composed_bags["ct"]).events}
     assert {"started", "finished", "controller_summary", "desired_stream"} <= kinds  # the controller closed too
 

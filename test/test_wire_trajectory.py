@@ -197,6 +197,10 @@ def test_bad_inputs_are_wire_errors():
         enc.encode(0, 0, [[1.0, 2.0]])
     with pytest.raises(WireError, match=r"points\[1\]\.effort: expected 2 values, got 3"):
         enc.encode(0, 0, [[1.0, 2.0], [1.0, 2.0, 3.0]])
+    with pytest.raises(WireError, match=r"values: expected 1-D arrays of numbers, got \[\(2,\), \(2, 1\)\]"):
+        enc.encode(0, 0, [[1.0, 2.0], [[1.0], [2.0]]])
+    with pytest.raises(WireError, match="values: expected 1-D arrays of numbers"):
+        enc.encode(0, 0, [[1.0, 2.0], ["a", "b"]])
     with pytest.raises(WireError, match="time_from_start_ns: expected one per point \\(2\\), got 1"):
         enc.encode(0, [0], [[1.0, 2.0], [1.0, 2.0]])
     with pytest.raises(WireError, match="seconds fit int32"):

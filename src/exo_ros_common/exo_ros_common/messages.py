@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
@@ -10,6 +9,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from exo_dynamics.errors import ExoError
+from exo_dynamics.finite import all_finite
 
 
 class MessageError(ExoError, ValueError):
@@ -36,18 +36,6 @@ def joint_state(ns: int, names: Sequence[str], position=(), velocity=(), effort=
     msg.velocity = [float(x) for x in velocity]
     msg.effort = [float(x) for x in effort]
     return msg
-
-
-def all_finite(*arrays: np.ndarray) -> bool:
-    """True if every value of the float arrays is finite (what ``np.isfinite(a).all()`` of each
-    says), in a fraction of its time on the few values of one message: a sum of finite numbers is
-    finite and a NaN or an infinity makes it not, so one sum of Python floats decides; only a sum
-    that is not finite (a non-finite value, or finite values that overflow) is checked value by
-    value."""
-    total = 0.0
-    for a in arrays:
-        total += sum(a.tolist() if a.ndim == 1 else a.ravel().tolist())
-    return math.isfinite(total) or all(bool(np.isfinite(a).all()) for a in arrays)
 
 
 class NameMap:

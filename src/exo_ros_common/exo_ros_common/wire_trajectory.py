@@ -163,10 +163,17 @@ class JointTrajectoryEncoder:
                                 f"every non-empty array, got {bad[0][1]} in point {bad[0][0][0]}'s {bad[0][0][1]}")
             self._lens = (size,) * len(slots)
             gather = (np.arange(len(slots), dtype=np.intp)[:, None] * size + index[None, :]).ravel()
-        self._gather = gather
-        self._dest = np.asarray([j for r in slots for j in r], dtype=np.intp)
+        self._lens_list = list(self._lens)
+        dest = np.asarray([j for r in slots for j in r], dtype=np.intp)
         self._src = np.empty(sum(self._lens))
-        self._vals = np.empty(len(gather))
+        if np.array_equal(np.sort(gather), np.arange(len(self._src))):
+            # every value given lands in one slot (no index, or a permutation): one scatter
+            self._scatter = np.empty_like(dest)
+            self._scatter[gather] = dest
+            self._gather = None
+        else:  # a selection: gather the values read, then scatter them
+            self._scatter, self._gather = dest, gather
+            self._vals = np.empty(len(gather))
 
     def encode(self, stamp_ns: int, time_from_start_ns, values: Sequence) -> bytes:
         """One JointTrajectory as CDR bytes.
@@ -182,13 +189,14 @@ class JointTrajectoryEncoder:
             ``index``); rad, rad/s, rad/s^2, N m as the message means them.
         """
         lens = self._lens
-        if len(values) != len(lens):
-            raise WireError(f"JointTrajectory: expected {len(lens)} arrays (one per non-empty field), "
-                            f"got {len(values)}")
-        for i, v in enumerate(values):
-            if len(v) != lens[i]:
-                point, name = self.fields[i]
-                raise WireError(f"JointTrajectory: points[{point}].{name}: expected {lens[i]} values, got {len(v)}")
+        if list(map(len, values)) != self._lens_list:
+            if len(values) != len(lens):
+                raise WireError(f"JointTrajectory: expected {len(lens)} arrays (one per non-empty field), "
+                                f"got {len(values)}")
+            i = next(i for i, v in enumerate(values) if len(v) != lens[i])
+            point, name = self.fields[i]
+            raise WireError(f"JointTrajectory: points[{point}].{name}: expected {lens[i]} values, "
+                            f"got {len(values[i])}")
         buf = self._buf
         try:
             _STAMP.pack_into(buf, 4, *divmod(int(stamp_ns), 1_000_000_000))
@@ -210,7 +218,14 @@ class JointTrajectoryEncoder:
             raise WireError(f"JointTrajectory: expected stamps whose seconds fit int32, got stamp_ns={stamp_ns}, "
                             f"time_from_start_ns={time_from_start_ns} ({exc})") from None
         if lens:
-            np.concatenate(values, out=self._src)
-            np.take(self._src, self._gather, out=self._vals)
-            self._f8[self._dest] = self._vals
+            try:
+                np.concatenate(values, out=self._src)
+            except (ValueError, TypeError) as exc:
+                raise WireError(f"JointTrajectory: values: expected 1-D arrays of numbers, got "
+                                f"{[np.shape(v) for v in values]} ({exc})") from None
+            if self._gather is None:
+                self._f8[self._scatter] = self._src
+            else:
+                np.take(self._src, self._gather, out=self._vals)
+                self._f8[self._scatter] = self._vals
         return bytes(buf)

@@ -48,7 +48,6 @@ torque limit the clipping is counted in the feedback (feedback = saturated total
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, ClassVar, NamedTuple
 
@@ -57,6 +56,7 @@ import numpy as np
 
 from exo_dynamics.compiled import JIT, PARAM_ROW, param_rows
 from exo_dynamics.errors import NonFiniteError, ParameterError, ShapeError
+from exo_dynamics.finite import all_finite
 from exo_dynamics.legs import LegDynamics
 from exo_dynamics.model import as_state
 
@@ -334,17 +334,16 @@ class ControlLaw:
             u[U_QDDDES:U_QDDDES + 6] = qdd_d
         if pelvis_acc is not None:
             u[U_PELVIS:U_PELVIS + 2] = pelvis_acc
-        if not math.isfinite(sum(u.tolist())):  # a sum of finite numbers is finite (else: overflow, or not)
-            if not np.isfinite(U).all():
-                return self.torque(state, t, q, qd, q_d, qd_d, qdd_d, pelvis_acc, dt=dt, parts=True)
+        if not all_finite(u):
+            return self.torque(state, t, q, qd, q_d, qd_d, qdd_d, pelvis_acc, dt=dt, parts=True)
         OUT = np.empty((1, 4, 6))
         XN = np.empty((1, S))
         # (numba's compiled arithmetic raises no floating-point warnings: no np.errstate needed)
         _REGISTRY["torque_rows"](self._code, self.params(1), np.ascontiguousarray(state.reshape(1, S)), float(t),
                                  float(dt), U, True, OUT, XN)
         out = OUT[0]
-        if not math.isfinite(sum(out[:3].ravel().tolist())):
-            self._finite(OUT[:, :3], "torques")  # raises, unless a finite sum overflowed
+        if not all_finite(out[:3]):
+            self._finite(OUT[:, :3], "torques")  # raises
         return LawOutput(out[OUT_TAU], out[OUT_FF], out[OUT_FB], XN[0])
 
     def warm_up(self) -> None:
