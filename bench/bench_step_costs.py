@@ -160,12 +160,16 @@ def main(argv=None) -> int:
     if args.rounds < 1 or args.calls < 1:
         ap.error(f"--rounds, --calls: expected integers >= 1, got {args.rounds}, {args.calls}")
     _ros_env()
-    import rclpy
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
+        rclpy_version = version("rclpy")
+    except PackageNotFoundError:
+        rclpy_version = "?"
     load = os.getloadavg()
     print(f"per-message costs, {args.rounds} rounds x {args.calls} calls; {platform.node()} "
           f"{os.cpu_count()} CPUs, load average {load[0]:.1f}; Python {sys.version.split()[0]}, numpy "
-          f"{np.__version__}, rclpy {getattr(rclpy, '__version__', '?')}")
+          f"{np.__version__}, rclpy {rclpy_version}")
     rng = np.random.default_rng(0)
     encode, decode = joint_state_variants(rng)
     out = _run("JointState (9 joints: position, velocity, effort), encode", encode, args.rounds, args.calls)
