@@ -203,9 +203,10 @@ class Controller(Node):
 
     def _warm_answer_path(self) -> None:
         """Every step of answering a state that has no effect, once on zeros, before the node
-        subscribes: decoding a state, picking its joints, encoding a command and building the
-        controller-state message. First calls cost more than later ones (docs/realtime.md), and
-        in a composed real-time process the first answer delays the loop's second period.
+        subscribes: decoding a state, picking its joints, encoding a command and the controller
+        state (its bytes, or the rclpy message). First calls cost more than later ones
+        (docs/realtime.md), and in a composed real-time process the first answer delays the
+        loop's second period.
         Publishing, the sensing (its noise draws) and the delay line (its state) are not
         touched."""
         z = np.zeros(6)
