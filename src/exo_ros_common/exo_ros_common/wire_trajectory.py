@@ -3,9 +3,9 @@ controller's controller-state message, issue #20: allocate before the loop).
 
 Why by hand: the controller publishes a controller state (six points of six joints) every
 ``state_every_n``-th period and on its first answer; building the rclpy message from ``tolist()``
-lists and letting rclpy serialise it costs about as much as a whole control period's other work
-(``bench/bench_step_costs.py`` measures both in the same run), which in the composed real-time
-process makes that period late. The message's shape (joint names, frame_id, which arrays of
+lists and letting rclpy serialise it costs about ten times this encoding
+(``bench/bench_step_costs.py`` measures both in the same run; numbers in docs/step_costs.md), and
+in the composed real-time process it made those periods late (issue #20). The message's shape (joint names, frame_id, which arrays of
 which point are filled and with how many values) is the same for every message of the stream,
 so it is laid out once into a ``bytearray``, counts, strings and padding in place; an encode then
 writes only the stamp, the points' ``time_from_start`` and the numbers into it, through numpy
