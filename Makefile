@@ -88,6 +88,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_dynamics.py
 	$(BIN)/python bench/bench_experiment.py
 	$(BIN)/python bench/bench_sweep_dask.py
+	$(BIN)/python bench/bench_step_costs.py
 	$(BIN)/python bench/bench_graph.py
 	$(BIN)/python bench/bench_bag.py
 	$(BIN)/python bench/bench_analysis.py --minutes 10
