@@ -36,6 +36,14 @@ def end_step(cycles, speed=1.2):
     return int(math.ceil(cycles * default_reference(speed).period * 1e9 / 1_000_000 - 1e-9))
 
 
+def _spin_until(ex, pred, what):
+    """Spin the test's client executor until ``pred()`` holds (fails after DEADLINE_S)."""
+    t0 = time.monotonic()
+    while not pred():
+        assert time.monotonic() - t0 < DEADLINE_S, f"timed out waiting for {what}"
+        ex.spin_once(timeout_sec=0.05)
+
+
 def recording(bag):
     return [e for e in load_bag(bag).events if e["event"] == "recording"][-1]
 
@@ -70,10 +78,7 @@ def test_paused_recorder_killed_player_busy_cores_lose_nothing(tmp_path, ros_dom
                                                RECORD_QOS)
 
                 def spin_until(pred, what):
-                    t0 = time.monotonic()
-                    while not pred():
-                        assert time.monotonic() - t0 < DEADLINE_S, f"timed out waiting for {what}"
-                        ex.spin_once(timeout_sec=0.05)
+                    _spin_until(ex, pred, what)
 
                 spin_until(lambda: sub.get_publisher_count() >= 1, "the test to hear the recorder")
                 # a small window: the plant meets it within the pause however slow the machine is
@@ -138,10 +143,7 @@ def test_the_recorder_is_ready_once_its_readers_matched_and_then_nothing_is_lost
                 sub = node.create_subscription(TimeReference, RECORDER_READY, ready.append, READY_QOS)
 
                 def spin_until(pred, what):
-                    t0 = time.monotonic()
-                    while not pred():
-                        assert time.monotonic() - t0 < DEADLINE_S, f"timed out waiting for {what}"
-                        ex.spin_once(timeout_sec=0.05)
+                    _spin_until(ex, pred, what)
 
                 spin_until(lambda: sub.get_publisher_count() >= 1, "the recorder's ready publisher")
                 assert not ready  # (no publisher of the states exists yet: it cannot be ready)
