@@ -107,6 +107,12 @@ def subscription_order(entries: list[str]) -> list[str]:
     return sorted(entries, key=rank)  # stable: as configured within a rank
 
 
+def _record_qos(topic: str):
+    """The QoS of the recorder's reader of ``topic``: history for late joiners where the
+    publishers keep it (:data:`_LATCHED`), else volatile; every message, reliably."""
+    return RECORD_LATCHED_QOS if topic in _LATCHED else RECORD_QOS
+
+
 def message_class(type_name: str):
     """The Python class of ``pkg/msg/Type``."""
     pkg, _, name = type_name.split("/")
@@ -152,14 +158,11 @@ class Recorder(Node):
         self.readiness = Readiness(expected, time.monotonic())  # exo_bag.ready
         self.taker = BatchTaker(self)
         self.channels: list[int] = []
-        self.qos = []
         self.state_index = None
         for topic, type_name in self.recorded:
             offered = _LATCHED.get(topic, STREAM_QOS)
             self.channels.append(self.writer.add_topic(topic, type_name, [offered]))
-            qos = RECORD_LATCHED_QOS if topic in _LATCHED else RECORD_QOS
-            self.qos.append(qos)
-            index = self.taker.subscribe(topic, message_class(type_name), qos)
+            index = self.taker.subscribe(topic, message_class(type_name), _record_qos(topic))
             if topic == STATE:
                 self.state_index = index
         self.events_index = next((i for i, e in enumerate(entries) if e.partition("=")[0] == EVENTS), None)
@@ -197,15 +200,12 @@ class Recorder(Node):
         from rclpy.qos import QoSCompatibility, qos_check_compatible
 
         discovered = []
-        for (topic, type_name), qos in zip(self.recorded, self.qos):
-            n = 0
-            for info in self.get_publishers_info_by_topic(topic):
-                if (info.topic_type == type_name
-                        and qos_check_compatible(info.qos_profile, qos)[0] is not QoSCompatibility.ERROR):
-                    n += 1
-            discovered.append(n)
-        now = time.monotonic()
-        if self.readiness.check(now, [t for t, _ in self.recorded], self.taker.publisher_counts(), discovered):
+        for topic, type_name in self.recorded:
+            qos = _record_qos(topic)
+            discovered.append(sum(1 for info in self.get_publishers_info_by_topic(topic)
+                                  if info.topic_type == type_name and qos_check_compatible(info.qos_profile, qos)[0]
+                                  is not QoSCompatibility.ERROR))
+        if self.readiness.check(time.monotonic(), self.taker.topics, self.taker.publisher_counts(), discovered):
             msg = TimeReference(source=str(self.bag_dir))
             msg.header.stamp = msg.time_ref = time_msg(time.time_ns())
             self.ready_pub.publish(msg)
