@@ -35,6 +35,12 @@ CASES = [
     ("unknown parameter", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"
                                                                 "    control_rate: 500.0\n")],
      ["plant_simulator.control_rate: expected one of the node's parameters", "got an unknown name"]),
+    ("recorder's expected publishers", lambda t: ["--params-file", params(t, "recorder:\n  ros__parameters:\n"
+                                                                            "    wait_for_publishers: [joint_states=1]\n")],
+     ["extra.yaml: recorder.wait_for_publishers: expected entries '/topic=count', got 'joint_states=1'"]),
+    ("wait for the recorder", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"
+                                                                    "    wait_for_recorder: yes please\n")],
+     ["extra.yaml: plant_simulator.wait_for_recorder: expected a bool, got string 'yes please'"]),
     ("unknown node", lambda t: ["--params-file", params(t, "planter:\n  ros__parameters:\n    cycles: 2\n")],
      ["expected parameters of the nodes", "got a section 'planter'"]),
     ("bad value", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"

@@ -346,6 +346,23 @@ def test_listed_the_recorder_on_a_full_disk(tmp_path, ros_domain):
     assert "No space left on device (ENOSPC)" in log, log
 
 
+@pytest.mark.ros
+def test_the_recorder_refuses_to_wait_for_a_topic_it_does_not_record(tmp_path, ros_domain):
+    """``wait_for_publishers`` naming a topic outside ``topics`` (a typo: the recorder would never be
+    ready) is one line naming the parameter and the topic, before any bag exists; exit 1."""
+    from graph_harness import Graph, wait_for
+
+    with Graph(ros_domain, tmp_path) as g:
+        g.start("recorder", bag_dir=str(tmp_path / "bag"), wait_for_publishers=["/joint_states=1", "/joint_state=1"])
+        wait_for(lambda: g.procs["recorder"].poll() is not None, "the recorder to end")
+        log = g.log("recorder")
+    assert g.procs["recorder"].returncode == 1, log
+    lines = [x for x in log.splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in log, log
+    assert "wait_for_publishers: expected topics of 'topics' (the recorded ones), got ['/joint_state']" in lines[0]
+    assert not (tmp_path / "bag").exists()
+
+
 # ============================================================ class 3: bounded waits
 class _Server:
     """A loopback TCP server of this test: ``behaviour(conn)`` for each connection."""
