@@ -83,11 +83,12 @@ def test_wrong_length_is_refused():
 
 
 def test_all_finite_is_isfinite_all(rng):
-    """exo_ros_common.messages.all_finite (the loop's one-sum check) says what np.isfinite(a).all()
+    """exo_dynamics.finite.all_finite (the loop's one-sum check) says what np.isfinite(a).all()
     of every array says: over seeded arrays with NaNs and infinities of both signs put in, finite
     values whose sum overflows, empty arrays and 2-D ones; and NameMap.pick_arrays refuses a
     non-finite value it picks."""
-    from exo_ros_common.messages import MessageError, NameMap, all_finite
+    from exo_dynamics.finite import all_finite
+    from exo_ros_common.messages import MessageError, NameMap
 
     specials = (np.nan, np.inf, -np.inf, 1e308, -1e308, 0.0)
     for _ in range(500):

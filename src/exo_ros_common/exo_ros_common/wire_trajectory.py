@@ -36,9 +36,8 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from .topics import ControllerStatePoint
-from .wire import WireError, _pad
+from .wire import _LE_HEADER, WireError, _pad, _string
 
-_LE_HEADER = b"\x00\x01\x00\x00"
 _STAMP = struct.Struct("<iI")
 #: The fields of a JointTrajectoryPoint's arrays, in their wire order.
 POINT_FIELDS = ("positions", "velocities", "accelerations", "effort")
@@ -65,11 +64,6 @@ def controller_state_layout(n: int) -> tuple[PointLayout, ...]:
             ControllerStatePoint.OUTPUT_FEEDFORWARD: PointLayout(effort=n),
             ControllerStatePoint.OUTPUT_FEEDBACK: PointLayout(effort=n)}
     return tuple(full[p] for p in ControllerStatePoint)
-
-
-def _string(value: str) -> bytes:
-    raw = value.encode("utf-8") + b"\x00"
-    return struct.pack("<I", len(raw)) + raw
 
 
 class JointTrajectoryEncoder:

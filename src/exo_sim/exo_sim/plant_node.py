@@ -83,11 +83,12 @@ from exo_control.gains import TABLE2_KD, TABLE2_KP
 from exo_control.laws import LAW_NAMES
 from exo_dynamics import ExoModel
 from exo_dynamics.errors import ExoError
+from exo_dynamics.finite import all_finite
 from exo_dynamics.joints import COORDINATE_NAMES, JOINT_NAMES
 from exo_ros_common.interfaces import (ALIVE_QOS, CLOCK, CLOCK_QOS, CONTROL_QOS, DESIRED, DESIRED_QOS, EVENTS,
                                        EVENTS_QOS, PROGRESS, PROGRESS_QOS, STATE, STREAM_QOS, Frame,
                                        commands_topic, controller_alive_topic)
-from exo_ros_common.messages import NameMap, all_finite, stamp_ns, time_msg
+from exo_ros_common.messages import NameMap, stamp_ns, time_msg
 from exo_ros_common.node_main import declare_all, run
 from exo_ros_common import realtime
 from exo_ros_common.recorder_gate import RecorderGate
