@@ -309,28 +309,37 @@ def test_controller_death_under_bringup_lets_the_plant_finish_on_safe_torque(tmp
     p = _bringup(tmp_path, ros_domain, "--controller", "ct", "--cycles", "2", "--separate")
     try:
         logs = _log_dir(p)
-        commands = []
         with client_node(ros_domain, "test_watch") as (node, ex):   # subscribes only: not a foreign graph
-            sub = node.create_subscription(JointState, "/exo_controller/commands", commands.append,
-                                           qos_profile_sensor_data)
-            # the run must not be over before this client hears the controller (a 2-cycle run took
-            # less than this client's discovery once, under load): the gait player is held before
-            # its first sample (it waits for the recorder's readiness first, seconds after its
-            # start) until the client's subscription has matched the commands' publisher
+            # the controller must die mid-run: after its first answer, before the run's end (a
+            # 2-cycle lock-step run can take less than this client's discovery). The gait player
+            # is held before its first sample (it waits for the recorder's readiness first,
+            # seconds after its start) until this client's subscription has matched the commands'
+            # publisher; then the first command this client hears stops the player again, which
+            # holds the run (in lock-step the controller answers a state only once the samples
+            # around it have arrived, and the plant waits for the answer)
             pids = wait_for(lambda: _pids(logs), "the nodes' PIDs")
-            os.kill(pids["gait_player"], signal.SIGSTOP)
+            player = pids["gait_player"]
+            heard = []
+
+            def first_command(_msg) -> None:
+                if not heard:
+                    os.kill(player, signal.SIGSTOP)
+                    heard.append(True)
+
+            os.kill(player, signal.SIGSTOP)
             try:
+                sub = node.create_subscription(JointState, "/exo_controller/commands", first_command,
+                                               qos_profile_sensor_data)
                 wait_for(lambda: ex.spin_once(timeout_sec=0.02) or sub.get_publisher_count() >= 1,
                          "this client to match the controller's commands")
+                os.kill(player, signal.SIGCONT)
+                t0 = time.monotonic()
+                while not heard and time.monotonic() - t0 < DEADLINE_S:
+                    ex.spin_once(timeout_sec=0.05)
+                assert heard, "the controller never answered"
+                os.kill(pids["exo_controller"], signal.SIGKILL)
             finally:
-                os.kill(pids["gait_player"], signal.SIGCONT)
-
-            def answering():   # the controller has answered: it dies mid-run, not before its first answer
-                ex.spin_once(timeout_sec=0.02)
-                return len(commands) >= 50
-
-            wait_for(answering, "the controller's answers")
-        os.kill(_pids(logs)["exo_controller"], signal.SIGKILL)
+                os.kill(player, signal.SIGCONT)
         out, _ = p.communicate(timeout=DEADLINE_S)
     finally:
         if p.poll() is None:
