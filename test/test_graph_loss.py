@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,9 +260,7 @@ def _bringup(tmp_path, domain, *args):
                             env=ros_env(domain, tmp_path), start_new_session=True)
 
 
-def _log_dir(p) -> "Path":
-    from pathlib import Path
-
+def _log_dir(p) -> Path:
     first = p.stdout.readline()
     assert "logs in" in first, first
     return Path(first.split("logs in ")[1].strip())
