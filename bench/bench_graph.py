@@ -368,6 +368,22 @@ ABLATION = (
 )
 
 
+#: The ablation's reference row: bench/platform_floor.py, the plant's schedule kept by a loop
+#: that does nothing, with the plant's real-time measures on its CPU (the late periods that no
+#: code can avoid on this machine at that moment).
+FLOOR = "platform floor: a loop that does nothing (bench/platform_floor.py)"
+
+
+def platform_floor(periods: int) -> dict:
+    """One run of :mod:`platform_floor` for ``periods`` periods at 1 kHz, as an ablation row."""
+    out = subprocess.run([sys.executable, str(HERE / "platform_floor.py"), "--periods", str(periods)],
+                         capture_output=True, text=True, check=True)
+    floor = json.loads(out.stdout)
+    steal = floor["host_steal_pct"]
+    return {"missed_periods": floor["late_periods"], "host_steal_share": None if steal is None else steal / 100.0,
+            "load_1min": os.getloadavg()[0], "realtime": floor["realtime"], "floor": floor}
+
+
 def _steal_pct(run: dict) -> float | None:
     """The share of the machine's CPU time the hypervisor took during a real-time run, % (the
     plant's ``finished`` event, /proc/stat; None where it is not known)."""
@@ -413,9 +429,11 @@ def ablation(args) -> str:
         var, _, value = spec.partition("=")
         envs.append((f" [{i + 1}] {var}={value if len(value) < 40 else '...' + value[-37:]}", {var: value}))
     variants = [(name + tag, compose, nodes, env) for name, compose, nodes in variants for tag, env in envs]
+    variants.append((FLOOR, None, None, {}))  # the platform's own late periods, in every round
     cycles = args.rt_cycles
     ref_bag, *_ = one_run("lockstep", 1000.0, cycles, "ct", compose=True)
     ref = _ct_rmse(ref_bag)
+    periods = finished(ref_bag)["steps"]
     res = {name: [] for name, *_ in variants}
     loads = [os.getloadavg()]
     print(f"real-time ablation, CT 1 kHz, {cycles} cycles x {args.ablation_runs} rounds x {len(variants)} variants; "
@@ -423,6 +441,13 @@ def ablation(args) -> str:
     for i in range(args.ablation_runs):
         k = i % len(variants)
         for name, compose, nodes, env in variants[k:] + variants[:k]:
+            if compose is None:
+                fin = platform_floor(periods)
+                res[name].append(fin)
+                print(f"  {name}: late {fin['missed_periods']}, wake-up late p99 {fin['floor']['wake_late_us_p99']:.0f} "
+                      f"us, max {fin['floor']['wake_late_us_max'] / 1e3:.1f} ms, host steal "
+                      f"{_steal_pct(fin) or float('nan'):.1f} %", flush=True)
+                continue
             sched: dict = {}
             bag, cpu, _, _ = one_run("realtime", 1000.0, cycles, "ct", env_extra=env, compose=compose,
                                      params=_params_file(folder, nodes), sched=sched,
@@ -462,6 +487,14 @@ def ablation(args) -> str:
         runs = res[name]
         if not runs:
             continue
+        if name == FLOOR:
+            meas = ", ".join(f"{m}: {v['outcome']}" for m, v in runs[0]["realtime"].items())
+            lines.append(f"| {name} | {med(runs, lambda r: r['missed_periods']):.0f} | - | - | wake-up late "
+                         f"{med(runs, lambda r: r['floor']['wake_late_us_p50']) / 1e3:.2f} / "
+                         f"{med(runs, lambda r: r['floor']['wake_late_us_p99']) / 1e3:.2f} / "
+                         f"{med(runs, lambda r: r['floor']['wake_late_us_max']) / 1e3:.1f} | - | - | - | - | "
+                         f"{med(runs, lambda r: r['load_1min']):.1f} | {med(runs, _steal_pct):.1f} | {meas} |")
+            continue
         rm = med(runs, lambda r: r["rmse_deg"])
         applied = runs[0].get("realtime") or {}
         meas = ", ".join(f"{m}: {v['outcome']}" for m, v in applied.items()) or "-"
@@ -475,6 +508,11 @@ def ablation(args) -> str:
             f"{med(runs, lambda r: r['load_1min']):.1f} | {med(runs, _steal_pct):.1f} | {meas} |")
     lines += ["", "Per run (late periods / safe-torque periods / latency p99 ms / RMSE deg / host steal %):", ""]
     for name, *_ in variants:
+        if name == FLOOR:
+            lines.append(f"- {name}: " + "; ".join(
+                f"{r['missed_periods']} / - / {r['floor']['wake_late_us_p99'] / 1e3:.2f} (wake-up) / - / "
+                f"{_steal_pct(r) if _steal_pct(r) is not None else float('nan'):.1f}" for r in res[name]))
+            continue
         lines.append(f"- {name}: " + "; ".join(
             f"{r.get('missed_periods')} / {r['safe_steps']} / {r.get('latency_ms_p99') or float('nan'):.2f} / "
             f"{r['rmse_deg'] or float('nan'):.3f} / {_steal_pct(r) if _steal_pct(r) is not None else float('nan'):.1f}"

@@ -3,6 +3,8 @@ handshake, stale / duplicate / missing commands, the watchdog and the safe torqu
 flow control, real-time pacing with late commands and stalls of the plant or the controller.
 No ROS, no sleeps: every test is deterministic."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -12,7 +14,8 @@ from exo_dynamics.errors import ParameterError
 from exo_gait_player.default import default_reference
 from exo_sim.plant import SteppedPlant
 from exo_sim.simulate import SimSettings, simulate
-from exo_sim.stepping import (EXIT_DIVERGED, EXIT_OK, EndReason, Mode, SafeTorque, Stepper, SteppingSettings)
+from exo_sim.stepping import (EXIT_DIVERGED, EXIT_OK, FIRST_STATE_LEAD_S, EndReason, Mode, SafeTorque, Stepper,
+                              SteppingSettings)
 
 MODEL = ExoModel.from_subject("M01")
 REF = default_reference(1.2)
@@ -411,6 +414,35 @@ def test_realtime_answers_within_the_period_are_applied_without_delay():
     fin = sink.last("finished")
     assert fin["missed_periods"] == 0 and fin["safe_steps"] == 0 and fin["stalls"] == 0
     assert fin["latency_ms_p50"] == pytest.approx(0.4, abs=1e-6)
+
+
+def test_realtime_the_first_state_goes_out_early_so_a_slow_first_answer_is_in_time():
+    """The state at t = 0 goes out FIRST_STATE_LEAD_S early (whole periods) and no earlier: a first
+    answer that takes 1.3 periods (a cold controller: measured 0.7-1.3 ms) is in hand when period 0
+    ends, and every period runs on the answer to its own state, none late, none on the safe torque."""
+    lead = math.ceil(FIRST_STATE_LEAD_S / P - 1e-9)
+    assert lead == 2  # 1 kHz
+    st, sink = make(mode=Mode.REALTIME, end_k=50)
+    epoch = 100.0
+    st.start(epoch - 0.5)
+    pending, sent = [], []
+    for i in range(-lead - 3, 51):
+        now = epoch + i * P + 1e-5
+        for arrival, stamp, tau in [p for p in pending if p[0] <= now]:
+            st.on_command(stamp, tau, arrival)
+        pending = [p for p in pending if p[0] > now]
+        st.on_timer(now)
+        for s in sink.states[len(sent):]:
+            sent.append(i)
+            pending.append((now + (1.3 if len(sent) == 1 else 0.4) * P, *answer(s)))
+        if st.finished:
+            break
+    assert sent[:3] == [-lead, 1, 2]          # the first state early, then one per period on time
+    assert sink.states[0][0] == 5_000_000_000  # ... stamped t = 0 all the same
+    for prev, cur in zip(sink.states[:-1], sink.states[1:]):
+        np.testing.assert_allclose(cur[3], answer(prev)[1], atol=1e-12)   # age 0, the first one too
+    fin = sink.last("finished")
+    assert fin["missed_periods"] == 0 and fin["safe_steps"] == 0 and fin["steps"] == 50
 
 
 def test_realtime_command_age_lowered_by_the_node_refuses_one_period_old_answers():

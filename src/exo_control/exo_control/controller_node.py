@@ -66,6 +66,7 @@ running law is unchanged; the new law acts from the next state on. ``kp``, ``kd`
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 
@@ -93,7 +94,7 @@ from exo_ros_common.wire_trajectory import JointTrajectoryEncoder, controller_st
 
 from .answering import StateQueue
 from .controller_params import CONTROLLER
-from .desired import ReferenceMode, StreamFollower, Wait
+from .desired import DesiredAt, ReferenceMode, StreamFollower, Wait
 from .gains import Gains
 from .law_state import LawStateSampler, state_names
 from .laws import LAW_NAMES, LAW_SETTINGS, make_law
@@ -201,19 +202,36 @@ class Controller(Node):
             if msg:
                 self.get_logger().warning(msg)
 
-    def _warm_answer_path(self) -> None:
-        """Every step of answering a state that has no effect, once on zeros, before the node
-        subscribes: decoding a state, picking its joints, encoding a command and the controller
-        state (its bytes, or the rclpy message). First calls cost more than later ones
-        (docs/realtime.md), and in a composed real-time process the first answer delays the
-        loop's second period.
-        Publishing, the sensing (its noise draws) and the delay line (its state) are not
-        touched."""
+    def _warm_answer_path(self, rounds: int = 3) -> None:
+        """Every step of answering a state, ``rounds`` times on a state of zeros, before
+        the node subscribes, with no effect: decoding a state, picking its joints, the desired
+        state from a stream follower of its own (five samples pushed), the law's output (from
+        its initial state; the law is a function of it), the sensing and the delay line (on
+        copies: their noise draws and their state stay untouched), encoding a command and the
+        controller state (its bytes, or the rclpy message). Nothing is published.
+        First calls cost more than later ones (the interpreter specialises a function's code as
+        it runs, arrays are first touched; docs/realtime.md): without this, the first answer
+        took 0.75-0.91 ms against 0.3-0.4 ms for the next ones, and in real time it delays
+        the loop's second period. Once at the start, then once per desired sample until the
+        first answer (:meth:`on_desired`): what makes a first call slow is as much a cold cache
+        after seconds of waiting as code run for the first time."""
         z = np.zeros(6)
-        view = self.decoder.decode(JointStateEncoder(JOINT_NAMES).encode(0, z, z, z, ""))
-        self.names.pick_arrays(view.names, view.position, view.velocity)
-        self.encoder.encode(0, (), (), z[self.order], "")
-        self._controller_state(0, 0.0, (z, z, z), z, z, z, (z, z))
+        state = JointStateEncoder(JOINT_NAMES).encode(0, z, z, z, "")
+        follower = StreamFollower(self.mode, self.reference, self.follower.timeout_ns * 1e-9)
+        for k in range(5):  # 0-40 ms: every mode's look-ahead around 20 ms
+            follower.push(k * 10_000_000, z, z)
+        sensor, delay = copy.deepcopy(self.sensor), copy.deepcopy(self.delay)
+        law_state = self.laws[self.law_name].initial_state()
+        for k in range(rounds):
+            view = self.decoder.decode(state)
+            qa, qda = self.names.pick_arrays(view.names, view.position, view.velocity)
+            desired = follower.at(20_000_000 + k * 1_000_000)
+            follower.take_events()
+            qa, qda, out, applied = self._compute(sensor, delay, law_state, desired, qa, qda)
+            law_state = out.state
+            tau, parts = applied[:6], (applied[6:12], applied[12:])
+            self.encoder.encode(0, (), (), tau[self.order], "")
+            self._controller_state(0, desired.t, (desired.q, desired.qd, desired.qdd), qa, qda, tau, parts)
 
     def event(self, kind: str, **data) -> None:
         self.event_pub.publish(String(data=json.dumps({"event": kind, **data})))
@@ -261,6 +279,9 @@ class Controller(Node):
             self.on_state(data)
             if self.direct is not None:  # its command to the composed plant, now that this call is done
                 self.direct.flush()
+        elif self.answered == 0:  # before the first answer, the answer path kept warm (docs/realtime.md)
+            self.queue.ready()    # (the start gate asked of the graph now, not on the first state)
+            self._warm_answer_path(1)
 
     def on_desired_matched(self, info) -> None:
         """The desired stream's publishers changed: when the last one leaves, a state waiting for
@@ -310,19 +331,13 @@ class Controller(Node):
             return
         q_d, qd_d, qdd_d, t = desired.q, desired.qd, desired.qdd, desired.t
         frame = HOLD_FRAME if desired.held else ""
-        qa, qda = self.sensor.measure(qa, qda)  # what the law sees (true state + noise, if any)
         try:
-            pel = self.reference.pelvis_acceleration(t) if self.pelvis == "prescribed" else None
-            out = self.laws[self.law_name].torque_one(self.law_state, t, qa, qda, q_d, qd_d, qdd_d, pel,
-                                                      dt=self.period_s)
+            qa, qda, out, applied = self._compute(self.sensor, self.delay, self.law_state, desired, qa, qda)
         except ExoError as exc:
             self.counts["bad_states"] += 1
             self.get_logger().error(f"skipping state: {exc}", throttle_duration_sec=1.0)
             return
         used, self.law_state = self.law_state, out.state  # once per control update (exo_control.laws.base)
-        parts = (np.concatenate((out.tau, out.feedforward, out.feedback), out=self._parts) if self.preallocate
-                 else np.concatenate((out.tau, out.feedforward, out.feedback)))
-        applied = self.delay.apply(parts)
         tau, parts = applied[:6], (applied[6:12], applied[12:])
         self.last_stamp_ns = ns
         data = self.encoder.encode(ns, (), (), tau[self.order], frame)
@@ -334,6 +349,21 @@ class Controller(Node):
             self.state_pub.publish(self._controller_state(ns, t, (q_d, qd_d, qdd_d), qa, qda, tau, parts))
         if self.law_state_due.due(self.answered):
             self._publish_law_state(ns, used)
+
+    def _compute(self, sensor, delay, law_state, desired: DesiredAt, qa, qda):
+        """The answer's arithmetic for one state: what the law sees (``sensor``: true state +
+        noise, if any), the law's output on it (from ``law_state``) and the delay line's output
+        (``delay``), (18,): tau, feed-forward, feedback, N m. Returns (qa, qda as the law saw
+        them, the law's output, the delay line's output). The objects are passed in so that the
+        warm-up (:meth:`_warm_answer_path`) runs this same code on copies."""
+        qa, qda = sensor.measure(qa, qda)
+        t = desired.t
+        pel = self.reference.pelvis_acceleration(t) if self.pelvis == "prescribed" else None
+        out = self.laws[self.law_name].torque_one(law_state, t, qa, qda, desired.q, desired.qd, desired.qdd, pel,
+                                                  dt=self.period_s)
+        parts = (np.concatenate((out.tau, out.feedforward, out.feedback), out=self._parts) if self.preallocate
+                 else np.concatenate((out.tau, out.feedforward, out.feedback)))
+        return qa, qda, out, delay.apply(parts)
 
     def _publish_law_state(self, ns: int, state) -> None:
         """The law's state in force at the state stamped ``ns`` (exo_control.law_state), if it has named state."""

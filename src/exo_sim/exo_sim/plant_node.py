@@ -100,7 +100,7 @@ from .disturbances import Disturbances
 from .plant import EFFORT_CONVENTION, SteppedPlant, StreamedDesired, initial_offsets_deg, warm_up
 from .plant_params import PLANT, parse_wait
 from .startup import Calibration, DesiredSource, StartPlan, Startup, calibrate
-from .stepping import EXIT_ERROR, EndReason, Mode, SafeTorque, Stepper, SteppingSettings
+from .stepping import EXIT_ERROR, EndReason, Mode, SafeTorque, Stepper, SteppingSettings, next_tick
 
 
 def float_tuple(v) -> tuple:
@@ -619,9 +619,7 @@ class PlantSimulator(Node):
             due = self.pace_at
             if due is None or time.monotonic() < due:
                 return  # an event came first (or the pacing stopped)
-        now = time.monotonic()
-        period = self.pace_period
-        self.pace_at = due + period * max(1, math.floor((now - due) / period) + 1)
+        self.pace_at = next_tick(due, time.monotonic(), self.pace_period)
         self.on_pace()
 
     @property

@@ -37,7 +37,10 @@ Lock-step (``Mode.LOCKSTEP``, simulated time)
 Real time (``Mode.REALTIME``, wall clock)
     Period k covers [epoch + k P, epoch + (k + 1) P). On every timer call the plant integrates,
     period by period, every period that has ended (catching up after a stall of its own) and
-    publishes each period's state. Period k is integrated with the latest command received,
+    publishes each period's state. The state at t = 0 (the initial state, which the plant holds
+    until then) goes out ``FIRST_STATE_LEAD_S`` early, in whole periods: the controller's first
+    answer costs two to three times a later one (a cold cache after seconds of waiting, first
+    calls: docs/realtime.md), and on time it had made the second period late. Period k is integrated with the latest command received,
     if the state it answers is at most ``max_command_age`` periods old (0: the answer to state k
     itself; 1: one period of delay); an older command is never held: the period gets the safe
     torque, recomputed from the state at its start, and the state is marked. A run of such
@@ -73,6 +76,23 @@ SUSTAINED_LATE_SHARE = 0.05
 
 #: Real time: the first ticks that came late, kept for the ``finished`` event (where in the run).
 LATE_TICKS_KEPT = 64
+#: Real time: how early the state at t = 0 goes out, s (rounded up to whole periods; the
+#: module docstring says why). Measured on this project's 2-core VM: the first answer arrived
+#: 0.7-1.3 ms after the first state, the later ones 0.3-0.6 ms.
+FIRST_STATE_LEAD_S = 0.002
+
+
+def periods_ended(now: float, epoch_s: float, period_s: float) -> int:
+    """Real time: the periods ended by ``now`` (monotonic s), to the nearest: the pacer's ticks
+    are on the period boundaries, and half a period of jitter either way is no late period. A
+    tick that finds more than one period ended since the last catches the others up late."""
+    return int(math.floor((now - epoch_s) / period_s + 0.5))
+
+
+def next_tick(due: float, now: float, period_s: float) -> float:
+    """Real time: the pacer's next tick after the one ``due`` at, served at ``now``: on the same
+    phase, the first one after ``now`` (a late tick is followed by the next one due, no burst)."""
+    return due + period_s * max(1, math.floor((now - due) / period_s) + 1)
 
 
 class EndReason(str, enum.Enum):
@@ -258,6 +278,7 @@ class Stepper:
         self._published_s: dict[int, float] = {}      # state -> wall time it went out
         self._stall: _Stall | None = None
         self._last_tick: float | None = None
+        self._first_lead = math.ceil(FIRST_STATE_LEAD_S / self.period_s - 1e-9)  # periods
         self.max_command_age = settings.max_command_age  # real time; the node may lower it (law)
 
     # ------------------------------------------------------------------ helpers
@@ -520,13 +541,13 @@ class Stepper:
             self.stats.latencies_s.append(now - sent)
 
     def _realtime_tick(self, now: float) -> None:
-        due = int(math.floor((now - self.epoch_s) / self.period_s + 0.5))  # periods ended by now
-        if due < 0:
-            return  # before the epoch
+        due = periods_ended(now, self.epoch_s, self.period_s)
         st = self.stats
-        if self._last_tick is None:  # the first tick at or after the epoch: the state at t = 0
+        if self._last_tick is None:  # the first tick at or after FIRST_STATE_LEAD_S before the epoch
+            if due < -self._first_lead:
+                return
             self._last_tick = now
-            self.run_start_s = now
+            self.run_start_s = max(now, self.epoch_s)
             st.ticks += 1
             self._publish(False, now)
             if self.end_k <= 0:
