@@ -420,8 +420,8 @@ def _ct_rmse(bag: Path) -> float | None:
 
 def ablation(args) -> str:
     """Real-time CT runs of every :data:`ABLATION` variant, interleaved round by round (each round
-    in another order), beside one lock-step run of the same inputs (the reference RMSE); the
-    markdown section of the results."""
+    in another order) with the platform floor (:data:`FLOOR`), beside one lock-step run of the
+    same inputs (the reference RMSE); the markdown section of the results."""
     folder = Path(tempfile.mkdtemp(prefix="exo_bench_rt_"))
     variants = [v for v in ABLATION if not args.only or any(o in v[0] for o in args.only)]
     envs = [("", {})]  # --compare-env: each variant also with each environment (before/after code)

@@ -209,12 +209,10 @@ class Controller(Node):
         its initial state; the law is a function of it), the sensing and the delay line (on
         copies: their noise draws and their state stay untouched), encoding a command and the
         controller state (its bytes, or the rclpy message). Nothing is published.
-        First calls cost more than later ones (the interpreter specialises a function's code as
-        it runs, arrays are first touched; docs/realtime.md): without this, the first answer
-        took 0.75-0.91 ms against 0.3-0.4 ms for the next ones, and in real time it delays
-        the loop's second period. Once at the start, then once per desired sample until the
-        first answer (:meth:`on_desired`): what makes a first call slow is as much a cold cache
-        after seconds of waiting as code run for the first time."""
+        First calls cost more than later ones (code run for the first time, and as much a cold
+        cache after seconds of waiting: docs/realtime.md, fifth session), and in real time a slow
+        first answer delays the loop. So: once at the start, then once per desired sample until
+        the first answer (:meth:`on_desired`).
         z = np.zeros(6)
         state = JointStateEncoder(JOINT_NAMES).encode(0, z, z, z, "")
         follower = StreamFollower(self.mode, self.reference, self.follower.timeout_ns * 1e-9)

@@ -77,8 +77,7 @@ SUSTAINED_LATE_SHARE = 0.05
 #: Real time: the first ticks that came late, kept for the ``finished`` event (where in the run).
 LATE_TICKS_KEPT = 64
 #: Real time: how early the state at t = 0 goes out, s (rounded up to whole periods; the
-#: module docstring says why). Measured on this project's 2-core VM: the first answer arrived
-#: 0.7-1.3 ms after the first state, the later ones 0.3-0.6 ms.
+#: module docstring says why, docs/realtime.md what was measured: a first answer up to 1.3 ms).
 FIRST_STATE_LEAD_S = 0.002
 
 
