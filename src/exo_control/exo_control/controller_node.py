@@ -212,7 +212,7 @@ class Controller(Node):
         First calls cost more than later ones (code run for the first time, and as much a cold
         cache after seconds of waiting: docs/realtime.md, fifth session), and in real time a slow
         first answer delays the loop. So: once at the start, then once per desired sample until
-        the first answer (:meth:`on_desired`).
+        the first answer (:meth:`on_desired`)."""
         z = np.zeros(6)
         state = JointStateEncoder(JOINT_NAMES).encode(0, z, z, z, "")
         follower = StreamFollower(self.mode, self.reference, self.follower.timeout_ns * 1e-9)
