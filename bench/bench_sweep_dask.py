@@ -25,7 +25,6 @@ import os
 import platform
 import shutil
 import tempfile
-import textwrap
 import time
 from pathlib import Path
 
