@@ -15,7 +15,7 @@ from exo_gait_player.default import default_reference
 from exo_sim.plant import SteppedPlant
 from exo_sim.simulate import SimSettings, simulate
 from exo_sim.stepping import (EXIT_DIVERGED, EXIT_OK, FIRST_STATE_LEAD_S, EndReason, Mode, SafeTorque, Stepper,
-                              SteppingSettings)
+                              SteppingSettings, next_tick, periods_ended)
 
 MODEL = ExoModel.from_subject("M01")
 REF = default_reference(1.2)
@@ -414,6 +414,16 @@ def test_realtime_answers_within_the_period_are_applied_without_delay():
     fin = sink.last("finished")
     assert fin["missed_periods"] == 0 and fin["safe_steps"] == 0 and fin["stalls"] == 0
     assert fin["latency_ms_p50"] == pytest.approx(0.4, abs=1e-6)
+
+
+def test_the_pacers_rules_round_to_the_nearest_boundary_and_never_burst():
+    """periods_ended / next_tick: the rules the plant's pacer and bench/platform_floor.py share."""
+    assert [periods_ended(100.0 + x * P, 100.0, P) for x in (-2.6, -0.6, -0.4, 0.0, 0.49, 0.51, 3.2)] == \
+        [-3, -1, 0, 0, 0, 1, 3]
+    assert next_tick(1.0, 1.0, P) == pytest.approx(1.001)          # on time: the next boundary
+    assert next_tick(1.0, 1.0004, P) == pytest.approx(1.001)       # a little late: the same
+    assert next_tick(1.0, 1.0027, P) == pytest.approx(1.003)       # 2.7 periods late: the next one due
+    assert next_tick(1.0, 1.0031, P) == pytest.approx(1.004)       # (not the ones missed: no burst)
 
 
 def test_realtime_the_first_state_goes_out_early_so_a_slow_first_answer_is_in_time():
