@@ -43,13 +43,23 @@ def test_every_measure_applied_to_every_thread():
     report = _measures(RealtimeSettings(cpus=(-1,), fifo_priority=42, mlockall=True, gc=GcMode.FREEZE), system)
     assert [r.outcome for r in report.results] == [Outcome.APPLIED] * 5
     assert ("mlock", rt.MCL_CURRENT | rt.MCL_FUTURE) in log
-    # the loop's threads pinned (-1: the last allowed CPU), the DDS threads not
-    assert [c for c in log if c[0] == "aff"] == [("aff", t, (3,)) for t in (11, 12, 13)]
+    # the loop's threads pinned (-1: the last allowed CPU), and the DDS threads with them
+    assert [c for c in log if c[0] == "aff"] == [("aff", t, (3,)) for t in (11, 12, 13, 21, 22)]
     # the DDS threads one priority below the loop: it preempts them, they preempt the rest
     assert [c for c in log if c[0] == "fifo"] == [("fifo", t, 42) for t in (11, 12, 13)] + [("fifo", t, 41) for t in (21, 22)]
     assert report.message() is None
     assert report.to_dict()["sched_fifo"] == {"outcome": "applied", "detail": "priority 42 (DDS threads 41)"}
     assert rt.dds_priority(1) == 1 and rt.dds_priority(99) == 98
+
+
+def test_dds_affinity_off_leaves_the_dds_threads_unpinned():
+    """exo-bringup's composed process: nothing of its loop crosses DDS, its DDS threads stay free."""
+    log, system = _calls()
+    report = _measures(RealtimeSettings(cpus=(0,), dds_affinity=False, gc=GcMode.DEFAULT), system)
+    assert [c for c in log if c[0] == "aff"] == [("aff", t, (0,)) for t in (11, 12, 13)]
+    assert report.to_dict()["affinity"]["detail"] == "CPUs [0] of [0, 1, 2, 3]"
+    assert RealtimeSettings.from_parameters({"rt_cpus": [-1], "rt_fifo_priority": 50, "rt_mlockall": True,
+                                             "rt_gc": "default", "rt_dds_affinity": False}).dds_affinity is False
 
 
 def test_not_permitted_is_one_line_and_never_raises():

@@ -219,6 +219,8 @@ def run_parameters(c: RunChoices) -> dict[str, dict]:
         ctrl["torque_limit"] = [float(x) for x in c.torque_limit_nm]
     if not lockstep:  # the controller's process measures too (exo_ros_common.realtime; the plant's follow its mode)
         ctrl["rt_measures"] = True
+        if c.compose:  # nothing of the composed loop crosses DDS: its DDS threads stay on the other CPU
+            plant["rt_dds_affinity"] = ctrl["rt_dds_affinity"] = False
     recorder = {"bag_dir": str(c.bag_dir), "use_sim_time": False, "nice": 0 if lockstep else 10,
                 "wait_for_publishers": recorder_publishers(c.plant_model != "rigid")}
     if recorder_topics is not None:

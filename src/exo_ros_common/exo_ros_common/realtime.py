@@ -99,6 +99,13 @@ class RealtimeSettings:
         the vCPUs then poll instead of halting, so the host does not have to wake a halted vCPU
         for each period.
     gc : GcMode
+    dds_affinity : bool
+        Pin the DDS threads (one priority below the loop) to ``cpus`` as well. Where the loop's
+        messages cross processes (the four-process graph) its every period then depends on one
+        CPU only: with them free to run on the other CPU, a stall of that CPU (a VM's host taking
+        it) left the state or the command undelivered while the plant ran on (safe-torque
+        periods with no late one; docs/realtime.md, fifth session). Where nothing of the loop
+        crosses DDS (the composed process), they are better left on the other CPU, beside it.
     """
 
     cpus: tuple[int, ...] = (-1,)
@@ -106,6 +113,7 @@ class RealtimeSettings:
     mlockall: bool = True
     gc: GcMode = GcMode.FREEZE_DISABLE
     cpu_latency: bool = True
+    dds_affinity: bool = True
 
     def __post_init__(self) -> None:
         if not all(isinstance(c, int) and not isinstance(c, bool) for c in self.cpus):
@@ -119,7 +127,8 @@ class RealtimeSettings:
         cpus = tuple(int(c) for c in p["rt_cpus"]) if p.get("rt_affinity", True) else ()
         return cls(cpus=cpus, fifo_priority=int(p["rt_fifo_priority"]),
                    mlockall=bool(p["rt_mlockall"]), gc=GcMode(p["rt_gc"]),
-                   cpu_latency=bool(p.get("rt_cpu_latency", True)))
+                   cpu_latency=bool(p.get("rt_cpu_latency", True)),
+                   dds_affinity=bool(p.get("rt_dds_affinity", True)))
 
 
 @dataclass(frozen=True)
@@ -202,7 +211,7 @@ class System:
     mlockall: Callable[[int], int] | None = None   # returns 0 or -1 with errno (libc); None: look it up
     cpu_latency_path: str = "/dev/cpu_dma_latency"  # the PM QoS device (tests: a file of their own)
     threads: Callable[[], list[int]] = _main_thread      # the loop's: pinned, at rt_fifo_priority
-    dds_threads: Callable[[], list[int]] = _dds_threads  # never pinned, at dds_priority()
+    dds_threads: Callable[[], list[int]] = _dds_threads  # at dds_priority(); pinned with dds_affinity
 
     def libc_mlockall(self) -> Callable[[int], int] | None:
         if self.mlockall is not None:
@@ -250,7 +259,7 @@ def _affinity(s: RealtimeSettings, sys_: System) -> MeasureResult:
         return MeasureResult(Measure.AFFINITY, Outcome.NOT_AVAILABLE,
                              f"rt_cpus {list(s.cpus)}: this process may use {len(allowed)} CPU(s) {allowed}")
     try:
-        for tid in sys_.threads():
+        for tid in [*sys_.threads(), *(sys_.dds_threads() if s.dds_affinity else ())]:
             try:
                 sys_.setaffinity(tid, cpus)
             except ProcessLookupError:
@@ -259,7 +268,8 @@ def _affinity(s: RealtimeSettings, sys_: System) -> MeasureResult:
         outcome = Outcome.NOT_PERMITTED if _denied(exc) else Outcome.NOT_AVAILABLE
         return MeasureResult(Measure.AFFINITY, outcome, f"errno {errno.errorcode.get(exc.errno, exc.errno)}: "
                                                         f"{exc.strerror}")
-    return MeasureResult(Measure.AFFINITY, Outcome.APPLIED, f"CPUs {sorted(cpus)} of {allowed}")
+    return MeasureResult(Measure.AFFINITY, Outcome.APPLIED, f"CPUs {sorted(cpus)} of {allowed}"
+                                                            + (", DDS threads too" if s.dds_affinity else ""))
 
 
 def _fifo(s: RealtimeSettings, sys_: System) -> MeasureResult:
@@ -444,6 +454,9 @@ def parameter_specs(on_by_default: bool = True, fifo_priority: int = 50):
         ParamSpec("rt_fifo_priority", int(fifo_priority), "real time: SCHED_FIFO priority of the process's threads (1-99; 0 none)",
                   integer(lo=0, hi=99), read_only=True),
         ParamSpec("rt_mlockall", True, "real time: lock the process's memory (mlockall)", read_only=True),
+        ParamSpec("rt_dds_affinity", True, "real time: pin the DDS threads to rt_cpus too (one priority below "
+                  "the loop); exo-bringup's composed process: false (nothing of its loop crosses DDS)",
+                  read_only=True),
         ParamSpec("rt_cpu_latency", True, "real time: hold a 0 us request on /dev/cpu_dma_latency (no deep CPU "
                   "idle state; on a VM no halted vCPU to wake)", read_only=True),
         ParamSpec("rt_gc", GcMode.FREEZE_DISABLE.value, "real time: garbage collector during the run: "
