@@ -102,9 +102,10 @@ class RealtimeSettings:
     dds_affinity : bool
         Pin the DDS threads (one priority below the loop) to ``cpus`` as well. Where the loop's
         messages cross processes (the four-process graph) its every period then depends on one
-        CPU only: with them free to run on the other CPU, a stall of that CPU (a VM's host taking
-        it) left the state or the command undelivered while the plant ran on (safe-torque
-        periods with no late one; docs/realtime.md, fifth session). Where nothing of the loop
+        CPU only. Free to run on the other CPU, they were the likely cause of safe-torque periods
+        with no late one (the state or the command undelivered while the plant ran on time, as a
+        stall of that CPU would do); pinned, fewer late periods and a tenth of the run-queue wait
+        were measured (docs/realtime.md, fifth session). Where nothing of the loop
         crosses DDS (the composed process), they are better left on the other CPU, beside it.
     """
 
