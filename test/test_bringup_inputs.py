@@ -41,6 +41,9 @@ CASES = [
     ("wait for the recorder", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"
                                                                     "    wait_for_recorder: yes please\n")],
      ["extra.yaml: plant_simulator.wait_for_recorder: expected a bool, got string 'yes please'"]),
+    ("DDS threads pinned", lambda t: ["--params-file", params(t, "exo_controller:\n  ros__parameters:\n"
+                                                                 "    rt_dds_affinity: sometimes\n")],
+     ["extra.yaml: exo_controller.rt_dds_affinity: expected a bool, got string 'sometimes'"]),
     ("unknown node", lambda t: ["--params-file", params(t, "planter:\n  ros__parameters:\n    cycles: 2\n")],
      ["expected parameters of the nodes", "got a section 'planter'"]),
     ("bad value", lambda t: ["--params-file", params(t, "plant_simulator:\n  ros__parameters:\n"
@@ -198,3 +201,16 @@ def test_the_recorder_waits_for_every_stream_it_records_and_only_those():
                                                                    "ParameterEvent"]}}})
     assert rec["wait_for_publishers"] == [""]  # ROS's spelling of an empty list
     assert not RECORDER.errors({k: v for k, v in p[RECORDER.node].items() if k != "use_sim_time"}, "run")
+
+
+def test_the_composed_real_time_process_leaves_its_dds_threads_unpinned():
+    """rt_dds_affinity (exo_ros_common.realtime): true by default (the four-process graph, ros2 run),
+    false for both nodes of exo-bringup's composed real-time process, whose loop does not cross DDS."""
+    from exo_bringup.nodes import CONTROLLER, PLANT, RunChoices, run_parameters
+
+    assert PLANT["rt_dds_affinity"].default is True and CONTROLLER["rt_dds_affinity"].default is True
+    composed = run_parameters(RunChoices(mode="realtime", compose=True))
+    assert composed[PLANT.node]["rt_dds_affinity"] is False and composed[CONTROLLER.node]["rt_dds_affinity"] is False
+    for c in (RunChoices(mode="realtime", compose=False), RunChoices(mode="lockstep", compose=True)):
+        p = run_parameters(c)
+        assert "rt_dds_affinity" not in p[PLANT.node] and "rt_dds_affinity" not in p[CONTROLLER.node]
