@@ -441,7 +441,7 @@ def ablation(args) -> str:
     for i in range(args.ablation_runs):
         k = i % len(variants)
         for name, compose, nodes, env in variants[k:] + variants[:k]:
-            if compose is None:
+            if name == FLOOR:
                 fin = platform_floor(periods)
                 res[name].append(fin)
                 print(f"  {name}: late {fin['missed_periods']}, wake-up late p99 {fin['floor']['wake_late_us_p99']:.0f} "

@@ -82,7 +82,8 @@ exo_controller:
     rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
     rt_fifo_priority: 50    # SCHED_FIFO priority, 1-99 (DDS threads one below); 0 = ordinary scheduling
     rt_mlockall: true
-    rt_dds_affinity: true  # pin the DDS threads to rt_cpus too, one priority below the loop (exo-bringup's composed process: false)
+    rt_dds_affinity: true   # pin the DDS threads to rt_cpus too, one priority below the loop
+                            # (exo-bringup's composed process: false, its loop does not cross DDS)
     rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default
     rt_preallocate: true    # the command's parts and bytes and the controller state's bytes in buffers allocated before the loop

@@ -27,6 +27,7 @@ gait_player:
     rt_fifo_priority: 40    # SCHED_FIFO priority, 1-99; 0 = ordinary scheduling (40: below the plant's and
                             # the controller's 50, so the 100 Hz stream never delays the 1 kHz loop)
     rt_mlockall: true
-    rt_dds_affinity: true  # pin the DDS threads to rt_cpus too, one priority below the loop (exo-bringup's composed process: false)
+    rt_dds_affinity: true   # pin the DDS threads to rt_cpus too, one priority below the loop
+                            # (exo-bringup's composed process: false, its loop does not cross DDS)
     rt_cpu_latency: true
     rt_gc: freeze_disable   # freeze_disable | freeze | default

@@ -63,10 +63,12 @@ plant_simulator:
     rt_affinity: true       # pin the process's threads to rt_cpus; false = no pinning
     rt_cpus: [-1]           # CPU indices into the allowed ones (-1 the last)
     rt_fifo_priority: 50    # SCHED_FIFO priority of the loop's thread, 1-99 (its DDS threads one below,
-                            # pinned with it: rt_dds_affinity); 0 = ordinary scheduling. Not permitted for an unprivileged user
-                            # without a limits.conf rtprio grant: one warning line, the run goes on
+                            # pinned with it: rt_dds_affinity); 0 = ordinary scheduling. Not permitted
+                            # for an unprivileged user without a limits.conf rtprio grant: one warning
+                            # line, the run goes on
     rt_mlockall: true       # lock the process's memory (no page faults in the loop)
-    rt_dds_affinity: true  # pin the DDS threads to rt_cpus too, one priority below the loop (exo-bringup's composed process: false)
+    rt_dds_affinity: true   # pin the DDS threads to rt_cpus too, one priority below the loop
+                            # (exo-bringup's composed process: false, its loop does not cross DDS)
     rt_cpu_latency: true    # hold /dev/cpu_dma_latency at 0 us: no deep CPU idle (on a VM: no halted vCPU to wake)
     rt_gc: freeze_disable   # garbage collector in the run: freeze_disable | freeze | default
     rt_preallocate: true    # the state's message serialised into a buffer allocated before the loop
